@@ -1,0 +1,63 @@
+"""The ``swimopt`` command line: ``swimopt SUBCOMMAND ... [--help]``.
+
+Each subcommand lives in ``swimopt/commands/<name>.py`` and exposes
+``register(subparsers)``, which adds its parser and sets ``func`` to a callable
+``func(args) -> int``. Heavy imports (casadi) happen inside ``func`` so that
+``--help`` stays instant.
+
+Errors: a :class:`swimopt.SwimoptError` prints one line ``swimopt: error: ...`` on
+stderr and exits with status 2; nothing is written in that case.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .errors import SwimoptError
+
+__all__ = ["main", "build_parser"]
+
+# Order = order in --help.
+_COMMAND_MODULES = ("swum", "id", "ik", "so", "scale", "inverse", "run", "report")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="swimopt",
+        description="Musculoskeletal optimal control of swimming (SWUM fluid forces, "
+        "multibody dynamics, Hill muscles, CasADi + Ipopt).",
+    )
+    parser.add_argument("--version", action="version", version=f"swimopt {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in _COMMAND_MODULES:
+        try:
+            mod = importlib.import_module(f"swimopt.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"swimopt.commands.{name}":
+                continue  # subcommand not built yet
+            raise
+        mod.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except SwimoptError as exc:
+        print(f"swimopt: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("swimopt: interrupted; earlier results are intact", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of the ``swimopt`` CLI, one module each (see :mod:`swimopt.cli`)."""
