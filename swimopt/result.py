@@ -1,0 +1,238 @@
+"""Immutable results stored in HDF5 with provenance.
+
+One schema (``swimopt-result/1``) serves every problem kind; reports read only this:
+
+====================  ==========================================================
+``/`` attributes      ``schema``, ``kind`` (e.g. ``static_optimization``), ``name``,
+                      ``created_utc``, ``swimopt_version``
+``/time``             (n,) s — the time grid every series is sampled on
+``/series/<name>``    (n, m) dataset; attributes ``unit`` (SI string, ``rad`` for
+                      angles, ``1`` for dimensionless) and ``labels`` (m column names)
+``/scalars/<name>``   0-d dataset; attribute ``unit``
+``/provenance``       attributes: ``problem_text``, ``inputs`` (JSON: name → sha256),
+                      ``packages`` (JSON: name → version), ``git_commit``,
+                      ``platform``, ``python``, ``command``
+``/solver``           attributes: ``options`` (JSON), ``stats`` (JSON)
+====================  ==========================================================
+
+Files are written atomically (a temporary file in the same folder, then ``os.replace``),
+so an interrupted write never leaves a half-written result.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import os
+import platform
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Mapping
+
+import numpy as np
+
+from .errors import DataError, FileFormatError
+
+__all__ = ["Series", "Result", "collect_provenance", "file_sha256", "atomic_path"]
+
+SCHEMA = "swimopt-result/1"
+
+
+@dataclass(frozen=True)
+class Series:
+    """A sampled quantity: ``values`` (n, m) on the result's time grid, with units."""
+
+    values: np.ndarray
+    labels: tuple[str, ...]
+    unit: str
+
+    def __post_init__(self):
+        v = np.array(self.values, dtype=float)
+        if v.ndim == 1:
+            v = v[:, None]
+        if v.ndim != 2 or v.shape[1] != len(self.labels):
+            raise DataError(f"series values of shape {v.shape} do not match "
+                            f"{len(self.labels)} labels", expected="(n, len(labels))")
+        v.setflags(write=False)
+        object.__setattr__(self, "values", v)
+        object.__setattr__(self, "labels", tuple(str(x) for x in self.labels))
+
+    def column(self, label: str) -> np.ndarray:
+        try:
+            return self.values[:, self.labels.index(label)]
+        except ValueError:
+            raise DataError(f"no column {label!r}", hint=f"columns: {', '.join(self.labels)}")
+
+
+@dataclass(frozen=True)
+class Result:
+    """An immutable solved result. Build it once, save it, read it back; never mutate."""
+
+    kind: str
+    name: str
+    time: np.ndarray
+    series: Mapping[str, Series] = field(default_factory=dict)
+    scalars: Mapping[str, tuple[float, str]] = field(default_factory=dict)
+    provenance: Mapping[str, object] = field(default_factory=dict)
+    solver: Mapping[str, object] = field(default_factory=dict)
+
+    def __post_init__(self):
+        t = np.array(self.time, dtype=float).reshape(-1)
+        t.setflags(write=False)
+        object.__setattr__(self, "time", t)
+        for key, s in self.series.items():
+            if s.values.shape[0] != t.size:
+                raise DataError(f"series {key!r} has {s.values.shape[0]} rows, the time "
+                                f"grid {t.size}")
+        object.__setattr__(self, "series", MappingProxyType(dict(self.series)))
+        object.__setattr__(self, "scalars", MappingProxyType(
+            {k: (float(v[0]), str(v[1])) for k, v in self.scalars.items()}))
+        object.__setattr__(self, "provenance", MappingProxyType(dict(self.provenance)))
+        object.__setattr__(self, "solver", MappingProxyType(dict(self.solver)))
+
+    # -- storage -------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write the result to ``path`` atomically and return the path."""
+        import h5py
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp:
+            with h5py.File(tmp, "w") as f:
+                f.attrs["schema"] = SCHEMA
+                f.attrs["kind"] = self.kind
+                f.attrs["name"] = self.name
+                f.attrs["created_utc"] = self.provenance.get(
+                    "created_utc", _dt.datetime.now(_dt.timezone.utc).isoformat())
+                from . import __version__
+
+                f.attrs["swimopt_version"] = __version__
+                f.create_dataset("time", data=self.time)
+                g = f.create_group("series")
+                for key, s in self.series.items():
+                    d = g.create_dataset(key, data=s.values)
+                    d.attrs["unit"] = s.unit
+                    d.attrs["labels"] = json.dumps(list(s.labels))
+                g = f.create_group("scalars")
+                for key, (value, unit) in self.scalars.items():
+                    g.create_dataset(key, data=value).attrs["unit"] = unit
+                p = f.create_group("provenance")
+                for key, value in self.provenance.items():
+                    p.attrs[key] = value if isinstance(value, str) else json.dumps(value)
+                s = f.create_group("solver")
+                for key, value in self.solver.items():
+                    s.attrs[key] = json.dumps(value, default=_json_default)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Result":
+        """Read a result written by :meth:`save`."""
+        import h5py
+
+        path = Path(path)
+        try:
+            f = h5py.File(path, "r")
+        except OSError as exc:
+            raise FileFormatError(f"cannot open as HDF5 ({exc})", where=str(path)) from exc
+        with f:
+            if f.attrs.get("schema") != SCHEMA:
+                raise FileFormatError(f"unknown schema {f.attrs.get('schema')!r}",
+                                      where=str(path), expected=SCHEMA)
+            series = {k: Series(d[()], tuple(json.loads(d.attrs["labels"])),
+                                str(d.attrs["unit"])) for k, d in f["series"].items()}
+            scalars = {k: (float(d[()]), str(d.attrs["unit"]))
+                       for k, d in f["scalars"].items()}
+            prov = {k: _maybe_json(v) for k, v in f["provenance"].attrs.items()}
+            prov.setdefault("created_utc", str(f.attrs["created_utc"]))
+            solver = {k: json.loads(v) for k, v in f["solver"].attrs.items()}
+            return cls(kind=str(f.attrs["kind"]), name=str(f.attrs["name"]),
+                       time=f["time"][()], series=series, scalars=scalars,
+                       provenance=prov, solver=solver)
+
+
+class atomic_path:
+    """Context manager yielding a temporary path renamed onto ``path`` on success."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+
+    def __enter__(self) -> Path:
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            os.replace(self.tmp, self.path)
+        else:
+            try:
+                self.tmp.unlink()
+            except FileNotFoundError:
+                pass
+        return False
+
+
+def file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def collect_provenance(problem_text: str = "", inputs: Mapping[str, str | Path] = (),
+                       command: str | None = None) -> dict:
+    """Provenance record: problem text, input hashes, versions, git commit, platform."""
+    import casadi
+    import h5py
+    import scipy
+
+    from . import __version__
+
+    inputs = dict(inputs or {})
+    return {
+        "problem_text": problem_text,
+        "inputs": {k: file_sha256(v) for k, v in inputs.items()},
+        "packages": {"swimopt": __version__, "casadi": casadi.__version__,
+                     "numpy": np.__version__, "scipy": scipy.__version__,
+                     "h5py": h5py.__version__},
+        "git_commit": _git_commit(),
+        "platform": platform.platform(),
+        "python": sys.version.split()[0],
+        "command": command if command is not None else " ".join(sys.argv),
+        "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+    }
+
+
+def _git_commit() -> str:
+    root = Path(__file__).resolve().parent.parent
+    try:
+        r = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"],
+                           capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                                "--untracked-files=no"], capture_output=True, text=True,
+                               timeout=10).stdout.strip()
+    except (OSError, subprocess.TimeoutExpired):
+        return ""
+    if r.returncode != 0:
+        return ""
+    return r.stdout.strip() + ("+dirty" if dirty else "")
+
+
+def _maybe_json(v):
+    if isinstance(v, str):
+        try:
+            return json.loads(v)
+        except json.JSONDecodeError:
+            return v
+    return v
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    return str(o)
