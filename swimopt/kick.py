@@ -1,0 +1,105 @@
+"""The default breaststroke kick: synthesised key points and their periodic C² curves.
+
+The key points are REFERENCE.md §9.5 (labelled *synthesised*: constructed from the
+published phase structure and joint-angle ranges, not measured). Time origin: 0 % = start
+of leg recovery (legs extended); recovery 0–32 %, push 32–59 %, glide 59–100 %.
+
+The curves are periodic cubic splines through the key points (C² so that inverse dynamics
+sees continuous accelerations; PCHIP would be C¹ only and spike q̈). Being non-monotone
+interpolants they overshoot between key points; :func:`overshoot` reports by how much.
+Angles follow the anatomical signs of the table (hip flexion +, abduction +, internal
+rotation +, knee flexion +, ankle dorsiflexion +, subtalar eversion +); the swimmer model
+maps them onto its coordinates (see :data:`COORDINATE_MAP`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from .errors import ConfigError
+
+__all__ = ["KEY_POINTS", "COORDINATE_MAP", "KickCurves", "breaststroke_kick", "overshoot"]
+
+# (% cycle, degrees); a plateau written "32–38: 30" in the table is two key points.
+KEY_POINTS: dict[str, tuple[tuple[float, float], ...]] = {
+    "hip_flexion": ((0, 3), (10, 15), (20, 32), (28, 42), (32, 45), (38, 40), (45, 25),
+                    (52, 8), (59, -3), (70, 0), (85, 2)),
+    "hip_abduction": ((0, 0), (12, 4), (24, 12), (32, 18), (38, 20), (44, 16), (50, 8),
+                      (56, 2), (59, 0), (70, -2), (85, -1)),
+    "hip_internal_rotation": ((0, 0), (15, 5), (25, 20), (32, 30), (38, 30), (45, 20),
+                              (52, 8), (59, 0), (70, 0), (85, 0)),   # "59–100: 0"
+    "knee_flexion": ((0, 5), (8, 25), (16, 65), (24, 105), (32, 125), (36, 120), (42, 95),
+                     (48, 55), (54, 20), (59, 5), (70, 3), (85, 4)),
+    "ankle_dorsiflexion": ((0, -45), (10, -35), (20, -15), (28, 5), (32, 15), (38, 15),
+                           (45, 5), (52, -20), (59, -45), (70, -50), (85, -48)),
+    "subtalar_eversion": ((0, -5), (15, 0), (25, 10), (32, 20), (38, 20), (45, 10),
+                          (52, -5), (59, -15), (70, -10), (85, -6)),
+}
+
+# Anatomical angle → (model coordinate suffix, sign). Model coordinates follow the
+# Rajagopal et al. 2016 naming with knee flexion positive; hip_adduction is + adduction.
+COORDINATE_MAP: dict[str, tuple[str, float]] = {
+    "hip_flexion": ("hip_flexion", 1.0),
+    "hip_abduction": ("hip_adduction", -1.0),
+    "hip_internal_rotation": ("hip_rotation", 1.0),
+    "knee_flexion": ("knee_angle", 1.0),
+    "ankle_dorsiflexion": ("ankle_angle", 1.0),
+    "subtalar_eversion": ("subtalar_angle", 1.0),
+}
+
+
+@dataclass(frozen=True)
+class KickCurves:
+    """Periodic C² joint-angle curves of one kick cycle.
+
+    Attributes
+    ----------
+    cycle_time : float, s
+    splines : dict of scipy CubicSpline, angle name → curve of time (s) in radians,
+        periodic with period ``cycle_time``.
+    """
+
+    cycle_time: float
+    splines: dict
+
+    def angles(self, t: np.ndarray, derivative: int = 0) -> dict[str, np.ndarray]:
+        """Angles (rad) or their time derivatives at times t (s), any t (periodic)."""
+        tt = np.mod(np.asarray(t, float), self.cycle_time)
+        return {k: s(tt, derivative) for k, s in self.splines.items()}
+
+    def coordinates(self, t: np.ndarray, side: str, derivative: int = 0
+                    ) -> dict[str, np.ndarray]:
+        """The model coordinate values ``<coordinate>_<side>`` (side ``r`` or ``l``)."""
+        out = {}
+        for name, value in self.angles(t, derivative).items():
+            coord, sign = COORDINATE_MAP[name]
+            out[f"{coord}_{side}"] = sign * value
+        return out
+
+
+def breaststroke_kick(cycle_time: float = 1.2) -> KickCurves:
+    """The default kick (REFERENCE.md §9.5) with a cycle time in seconds (default 1.2 s)."""
+    if not (np.isfinite(cycle_time) and cycle_time > 0):
+        raise ConfigError(f"cycle time {cycle_time!r} is not a positive number",
+                          where="kick.cycle_time", expected="a positive time in s")
+    splines = {}
+    for name, pts in KEY_POINTS.items():
+        pct = np.array([p for p, _ in pts], float)
+        deg = np.array([v for _, v in pts], float)
+        t = np.r_[pct, 100.0] / 100.0 * cycle_time
+        y = np.radians(np.r_[deg, deg[0]])
+        splines[name] = CubicSpline(t, y, bc_type="periodic")
+    return KickCurves(cycle_time=float(cycle_time), splines=splines)
+
+
+def overshoot(curves: KickCurves, samples: int = 2001) -> dict[str, float]:
+    """Largest excursion (degrees) of each curve beyond the range of its key points."""
+    t = np.linspace(0, curves.cycle_time, samples)
+    out = {}
+    for name, value in curves.angles(t).items():
+        deg = np.array([v for _, v in KEY_POINTS[name]])
+        v = np.degrees(value)
+        out[name] = float(max(v.max() - deg.max(), deg.min() - v.min(), 0.0))
+    return out

@@ -1,0 +1,55 @@
+"""The default breaststroke kick curves: key points, periodic C² continuity, overshoot."""
+import numpy as np
+import pytest
+
+from swimopt.errors import ConfigError
+from swimopt.kick import KEY_POINTS, breaststroke_kick, overshoot
+
+
+def test_passes_through_key_points_and_scales_with_cycle_time():
+    for T in (1.2, 1.55):
+        k = breaststroke_kick(T)
+        for name, pts in KEY_POINTS.items():
+            t = np.array([p for p, _ in pts]) / 100 * T
+            np.testing.assert_allclose(np.degrees(k.angles(t)[name]), [v for _, v in pts],
+                                       atol=1e-10)
+
+
+def test_periodic_and_c2():
+    k = breaststroke_kick(1.2)
+    for name, spline in k.splines.items():
+        for d in (0, 1, 2):      # value, velocity and acceleration equal across the wrap
+            assert spline(0.0, d) == pytest.approx(spline(1.2, d), rel=1e-12, abs=1e-12)
+        # Interior knots: the second derivative is continuous (C²), the third jumps.
+        knots = spline.x[1:-1]
+        for d in (0, 1, 2):
+            np.testing.assert_allclose(spline(knots - 1e-9, d), spline(knots + 1e-9, d),
+                                       atol=1e-5)
+
+
+def test_derivatives_match_finite_differences():
+    k = breaststroke_kick(1.2)
+    t = np.linspace(0.01, 1.19, 37) + 0.00137    # away from the knots (q⃛ jumps there)
+    h = 1e-6
+    for d in (1, 2):
+        num = {n: (k.angles(t + h, d - 1)[n] - k.angles(t - h, d - 1)[n]) / (2 * h)
+               for n in KEY_POINTS}
+        ana = k.angles(t, d)
+        for n in KEY_POINTS:
+            np.testing.assert_allclose(ana[n], num[n], rtol=1e-6, atol=1e-5)
+
+
+def test_overshoot_small_and_peaks_in_place():
+    k = breaststroke_kick(1.2)
+    over = overshoot(k)
+    assert max(over.values()) < 3.0       # degrees beyond the key-point range
+    t = np.linspace(0, 1.2, 1201)
+    knee = np.degrees(k.angles(t)["knee_flexion"])
+    assert 0.30 <= t[np.argmax(knee)] / 1.2 <= 0.34 and 124 <= knee.max() <= 128
+    side = k.coordinates(t, "r")
+    assert np.allclose(side["hip_adduction_r"], -k.angles(t)["hip_abduction"])
+
+
+def test_bad_cycle_time():
+    with pytest.raises(ConfigError, match="kick.cycle_time"):
+        breaststroke_kick(0.0)
