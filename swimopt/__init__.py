@@ -4,8 +4,8 @@ SWUM fluid forces, multibody equations of motion and Hill muscles as symbolic Ca
 functions, assembled into static and direct-collocation optimisation problems solved
 with Ipopt.
 """
-from .errors import (ConfigError, DataError, FileFormatError, ModelError, SolveError,
-                     SwimoptError)
+from .errors import (ConfigError, DataError, FileFormatError, MissingFileError, ModelError,
+                     SolveError, SwimoptError)
 
 __version__ = "0.1.0"
 
@@ -17,4 +17,5 @@ __all__ = [
     "ConfigError",
     "DataError",
     "SolveError",
+    "MissingFileError",
 ]

@@ -13,6 +13,7 @@ __all__ = [
     "ConfigError",
     "DataError",
     "SolveError",
+    "MissingFileError",
 ]
 
 
@@ -39,6 +40,9 @@ class SwimoptError(Exception):
         self.expected = expected
         self.hint = hint
         super().__init__(self._format())
+
+    def __str__(self) -> str:
+        return self._format()
 
     def _format(self) -> str:
         msg = f"{self.where}: {self.what}" if self.where else self.what
@@ -67,3 +71,10 @@ class DataError(SwimoptError, ValueError):
 
 class SolveError(SwimoptError, RuntimeError):
     """A numerical solve failed; the last iterate and a report are kept."""
+
+
+class MissingFileError(SwimoptError, FileNotFoundError):
+    """A file named on the command line or inside another file does not exist."""
+
+    def __new__(cls, *args, **kwargs):  # OSError.__new__ takes no keyword arguments
+        return super().__new__(cls, *args)

@@ -41,3 +41,11 @@ def test_opensim_subprocess_helper(opensim, shared):
     out = opensim("smoke.py", model=str(model))
     assert int(out["n_coordinates"]) == 23 and int(out["n_muscles"]) == 92
     assert out["version"].startswith("version 4.6")
+
+
+def test_missing_file_error_is_a_file_not_found_error():
+    e = errors.MissingFileError("no such file", where="setup.xml: model_file",
+                                hint="paths are relative to the setup file")
+    assert isinstance(e, FileNotFoundError) and isinstance(e, swimopt.SwimoptError)
+    assert str(e) == ("setup.xml: model_file: no such file; hint: paths are relative to "
+                      "the setup file")
