@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -28,10 +29,14 @@ def read_toml(path: str | Path) -> dict:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        line = getattr(exc, "lineno", None)
+        # Python < 3.14 has no exc.lineno; the position is in the message.
+        msg = str(exc)
+        m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
+        line = getattr(exc, "lineno", None) or (int(m.group(1)) if m else None)
+        if m:
+            msg = msg[:m.start()].strip() + f" (column {m.group(2)})"
         where = f"{path}:{line}" if line else str(path)
-        raise ConfigError(f"invalid TOML: {exc.msg if hasattr(exc, 'msg') else exc}",
-                          where=where) from exc
+        raise ConfigError(f"invalid TOML: {msg}", where=where) from exc
 
 
 class Section:

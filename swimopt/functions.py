@@ -25,14 +25,20 @@ Differences to OpenSim that are deliberate and below 1e-12:
 * symbolic SimmSpline / PiecewiseLinearFunction skip OpenSim's snapping to the end
   value within 2e-13 of the first/last knot (it would make the AD derivative zero
   there); the numeric path keeps it;
-* MultivariatePolynomialFunction sums its monomials directly, whereas OpenSim 4.6
-  uses a greedy multivariate Horner scheme: equal up to round-off (~1e-15 relative).
+* exactly at an interior knot, the symbolic PiecewiseConstantFunction takes the value
+  of the interval to the right, while OpenSim's search may stop on either side (a
+  step function has no unique value there); the other types are continuous there.
+
+Validation (tests/test_functions.py): value, first and second derivative of every
+type, and of the 254 function elements of three shared OpenSim models, equal
+OpenSim 4.6's calcValue/calcDerivative bit for bit at random points inside and outside
+the data range, at the knots and 1e-13 from the end knots.
 """
 from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Callable, ClassVar, Sequence, Union
 
@@ -155,6 +161,17 @@ class Function:
         out = self._num_derivative(arr, order)
         return float(out) if arr.ndim == 0 else out
 
+    def time_derivatives(self, x, xd, xdd):
+        """Chain rule through ``f``: ``(f(x), f'(x) xd, f''(x) xd^2 + f'(x) xdd)``.
+
+        For a coupled coordinate ``q_dep = f(q_ind)`` this gives its value, speed and
+        acceleration from those of the independent coordinate (same input kinds as
+        :meth:`derivative`; units: those of f per second and per second squared).
+        """
+        d1 = self.derivative(x, 1)
+        d2 = self.derivative(x, 2)
+        return self(x), d1 * xd, d2 * xd * xd + d1 * xdd
+
     def as_casadi(self, name: str = "f") -> ca.Function:
         """Named ``casadi.Function`` ``name(x) -> y`` (SX, scalar in and out)."""
         x = ca.SX.sym("x")
@@ -210,16 +227,22 @@ def _as_tuple(values, what: str, owner: str) -> tuple[float, ...]:
     return tuple(float(v) for v in arr)
 
 
-def _check_xy(x: tuple, y: tuple, owner: str, min_points: int) -> None:
+def _check_xy(x: tuple, y: tuple, owner: str, min_points: int,
+              strict: bool = True) -> None:
+    """Sizes and ordering; ``strict=False`` admits repeated knots, which OpenSim's
+    SimmSpline and piecewise functions accept (their spacing is floored at 1e-7)."""
     if len(x) != len(y):
         raise ModelError(f"x has {len(x)} values but y has {len(y)}", where=owner,
                          expected="as many y values as x values")
     if len(x) < min_points:
         raise ModelError(f"{len(x)} data points", where=owner,
                          expected=f"at least {min_points} points")
-    if any(b <= a for a, b in zip(x, x[1:])):
+    if strict and any(b <= a for a, b in zip(x, x[1:])):
         raise ModelError("x values are not strictly increasing", where=owner,
                          expected="strictly increasing x", hint="sort the points")
+    if any(b < a for a, b in zip(x, x[1:])):
+        raise ModelError("x values decrease", where=owner,
+                         expected="non-decreasing x", hint="sort the points")
 
 
 def _binary_search(xs: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -419,8 +442,9 @@ class SimmSpline(Function):
 
     Parameters
     ----------
-    x : sequence of float, (n,), n >= 2, strictly increasing
-        Knots (units of the independent coordinate).
+    x : sequence of float, (n,), n >= 2, non-decreasing
+        Knots (units of the independent coordinate); a repeated knot is accepted as
+        OpenSim does (spacing floored at 1e-7).
     y : sequence of float, (n,)
         Values at the knots.
 
@@ -440,7 +464,7 @@ class SimmSpline(Function):
         owner = type(self).__name__
         x = _as_tuple(self.x, "x", owner)
         y = _as_tuple(self.y, "y", owner)
-        _check_xy(x, y, owner, 2)
+        _check_xy(x, y, owner, 2, strict=False)
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "y", y)
 
@@ -495,7 +519,10 @@ class SimmSpline(Function):
         n = len(xs)
 
         def cubic(k):
-            return lambda s: ys[k] + (s - xs[k]) * (b[k] + (s - xs[k]) * (c[k] + (s - xs[k]) * d[k]))
+            def piece(s):
+                dx = s - xs[k]
+                return ys[k] + dx * (b[k] + dx * (c[k] + dx * d[k]))
+            return piece
 
         pieces = [lambda s: ys[0] + (s - xs[0]) * b[0]]
         pieces += [cubic(k) for k in range(n - 1)]
@@ -540,7 +567,7 @@ class PiecewiseLinearFunction(Function):
     def __post_init__(self):
         x = _as_tuple(self.x, "x", self.tag)
         y = _as_tuple(self.y, "y", self.tag)
-        _check_xy(x, y, self.tag, 2)
+        _check_xy(x, y, self.tag, 2, strict=False)
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "y", y)
 
@@ -617,7 +644,7 @@ class PiecewiseConstantFunction(Function):
     def __post_init__(self):
         x = _as_tuple(self.x, "x", self.tag)
         y = _as_tuple(self.y, "y", self.tag)
-        _check_xy(x, y, self.tag, 1)
+        _check_xy(x, y, self.tag, 1, strict=False)
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "y", y)
 
@@ -904,13 +931,51 @@ def _monomial_exponents(dimension: int, order: int) -> list[tuple[int, ...]]:
     return out
 
 
+def _horner_tree(poly: dict, dim: int):
+    """OpenSim's greedy multivariate Horner scheme (MultivariatePolynomialFunction.cpp).
+
+    ``poly`` maps exponent tuples to coefficients. Order 0: the constant; order 1:
+    ``c0 + sum_j a_j x_j``; otherwise factor out the variable that occurs in most
+    terms (first one on ties): ``left + x_v * right``, recursively.
+    """
+    order = max((sum(e) for e in poly), default=0)
+    zero = (0,) * dim
+    if order == 0:
+        return ("const", poly.get(zero, 0.0))
+    if order == 1:
+        unit = [tuple(int(i == j) for i in range(dim)) for j in range(dim)]
+        return ("linear", poly.get(zero, 0.0), [poly.get(u, 0.0) for u in unit])
+    index, most = 0, 0
+    for i in range(dim):
+        count = sum(1 for e in poly if e[i] > 0)
+        if count > most:
+            most, index = count, i
+    left = {e: c for e, c in poly.items() if e[index] == 0}
+    right = {e[:index] + (e[index] - 1,) + e[index + 1:]: c
+             for e, c in poly.items() if e[index] > 0}
+    return ("factor", _horner_tree(left, dim), _horner_tree(right, dim), index)
+
+
+def _horner_eval(node, x):
+    kind = node[0]
+    if kind == "const":
+        return node[1] + 0.0 * x[0]
+    if kind == "linear":
+        result = node[1]
+        for a, xi in zip(node[2], x):
+            result = result + a * xi
+        return result
+    return _horner_eval(node[1], x) + x[node[3]] * _horner_eval(node[2], x)
+
+
 @dataclass(frozen=True)
 class MultivariatePolynomialFunction(Function):
     """OpenSim ``MultivariatePolynomialFunction`` (polynomial paths, Rajagopal-type).
 
     ``f(x) = sum_i c_i prod_j x_j^{e_ij}`` over all monomials of total degree
     <= order, in OpenSim's order: exponent tuples enumerated with the first variable
-    outermost, e.g. dimension 2, order 2: 1, x1, x1^2, x0, x0 x1, x0^2.
+    outermost, e.g. dimension 2, order 2: 1, x1, x1^2, x0, x0 x1, x0^2. Evaluated
+    (value and partial derivatives) with OpenSim 4.6's greedy Horner scheme.
 
     Parameters
     ----------
@@ -946,21 +1011,22 @@ class MultivariatePolynomialFunction(Function):
     def exponents(self) -> list[tuple[int, ...]]:
         return _monomial_exponents(self.dimension, self.order)
 
+    @cached_property
+    def _trees(self):
+        """Horner trees of f and of each df/dx_j, built as OpenSim 4.6 builds them."""
+        poly = dict(zip(self.exponents, self.coefficients))
+        trees = [_horner_tree(poly, self.dimension)]
+        for j in range(self.dimension):
+            # MultivariatePolynomial::getDerivative: the terms containing x_j, with
+            # coefficient c * e and exponent e - 1
+            deriv = {e[:j] + (e[j] - 1,) + e[j + 1:]: c * e[j]
+                     for e, c in poly.items() if e[j] > 0}
+            trees.append(_horner_tree(deriv, self.dimension))
+        return trees
+
     def _terms(self, cols, component=None):
-        total = 0.0
-        for coeff, exps in zip(self.coefficients, self.exponents):
-            if component is not None:
-                e = exps[component]
-                if e == 0:
-                    continue
-                coeff = coeff * e
-                exps = exps[:component] + (e - 1,) + exps[component + 1:]
-            term = coeff
-            for xj, e in zip(cols, exps):
-                if e:
-                    term = term * xj ** e
-            total = total + term
-        return total
+        tree = self._trees[0 if component is None else component + 1]
+        return _horner_eval(tree, cols)
 
     def _split(self, x):
         if _is_symbolic(x):
@@ -1088,22 +1154,17 @@ def _parse_gcv(e, where):
 
 
 def _parse_multiplier(e, where):
-    inner = None
     wrapper = e.find("function")
-    if wrapper is not None:
-        inner = wrapper if wrapper.tag in _PARSERS else None
-        if inner is None:
-            kids = [k for k in wrapper if isinstance(k.tag, str)]
-            if len(kids) != 1:
-                raise ModelError(f"<MultiplierFunction>/<function> holds {len(kids)} "
-                                 "elements", where=where, expected="one function element")
-            inner = kids[0]
-    else:  # 4.x object-property form: <SimmSpline name="function">
+    if wrapper is not None:  # the form OpenSim writes: <function><SimmSpline>..
+        kids = [k for k in wrapper if isinstance(k.tag, str)]
+        if len(kids) != 1:
+            raise ModelError(f"<MultiplierFunction>/<function> holds {len(kids)} "
+                             "elements", where=where, expected="one function element")
+    else:  # object-property form: <SimmSpline name="function">
         kids = [k for k in e if isinstance(k.tag, str) and k.tag != "scale"]
         if len(kids) != 1:
             raise ModelError("<MultiplierFunction> has no <function>", where=where)
-        inner = kids[0]
-    function = parse_function(inner, f"{where}/MultiplierFunction")
+    function = parse_function(kids[0], f"{where}/MultiplierFunction")
     return MultiplierFunction(function, _scalar(e, "scale", where, default=1.0))
 
 
@@ -1130,6 +1191,7 @@ _PARSERS: dict[str, Callable[[ET.Element, str], Function]] = {
 #: XML element names parse_function understands.
 FUNCTION_TAGS: frozenset[str] = frozenset(_PARSERS)
 
+
 def parse_function(elem: ET.Element, where: str) -> Function:
     """Build a :class:`Function` from an OpenSim XML element.
 
@@ -1142,6 +1204,13 @@ def parse_function(elem: ET.Element, where: str) -> Function:
         ``<x_location>``, ... as in OpenSim 3.x / 20302 files).
     where : str
         Location for error messages (file and element path).
+
+    Notes
+    -----
+    ``NaturalCubicSpline`` and ``natCubicSpline`` (OpenSim 1.x/2.x names) are read as
+    :class:`NaturalCubicSpline` (evaluated as a SimmSpline, as OpenSim 4.x does). A
+    GCVSpline with ``<y>`` is re-fitted from x, y and error_variance like OpenSim 4.x
+    does; an old one without ``<y>`` is evaluated from its stored coefficients.
 
     Raises
     ------

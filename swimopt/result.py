@@ -5,10 +5,13 @@ One schema (``swimopt-result/1``) serves every problem kind; reports read only t
 ====================  ==========================================================
 ``/`` attributes      ``schema``, ``kind`` (e.g. ``static_optimization``), ``name``,
                       ``created_utc``, ``swimopt_version``
-``/time``             (n,) s — the time grid every series is sampled on
+``/time``             (n,) s — the time grid every series is sampled on; empty for
+                      results without a time axis (e.g. drag against speed)
 ``/series/<name>``    (n, m) dataset; attributes ``unit`` (SI string, ``rad`` for
-                      angles, ``1`` for dimensionless) and ``labels`` (m column names)
-``/scalars/<name>``   0-d dataset; attribute ``unit``
+                      angles, ``1`` for dimensionless) and ``labels`` (m column names).
+                      Names may nest with ``/`` (``squared/activation``) for results
+                      holding several cases (criteria) of one problem
+``/scalars/<name>``   0-d dataset; attribute ``unit``; names nest like series
 ``/provenance``       attributes: ``problem_text``, ``inputs`` (JSON: name → sha256),
                       ``packages`` (JSON: name → version), ``git_commit``,
                       ``platform``, ``python``, ``command``
@@ -84,7 +87,7 @@ class Result:
         t.setflags(write=False)
         object.__setattr__(self, "time", t)
         for key, s in self.series.items():
-            if s.values.shape[0] != t.size:
+            if t.size and s.values.shape[0] != t.size:
                 raise DataError(f"series {key!r} has {s.values.shape[0]} rows, the time "
                                 f"grid {t.size}")
         object.__setattr__(self, "series", MappingProxyType(dict(self.series)))
@@ -141,10 +144,19 @@ class Result:
             if f.attrs.get("schema") != SCHEMA:
                 raise FileFormatError(f"unknown schema {f.attrs.get('schema')!r}",
                                       where=str(path), expected=SCHEMA)
-            series = {k: Series(d[()], tuple(json.loads(d.attrs["labels"])),
-                                str(d.attrs["unit"])) for k, d in f["series"].items()}
-            scalars = {k: (float(d[()]), str(d.attrs["unit"]))
-                       for k, d in f["scalars"].items()}
+            series, scalars = {}, {}
+
+            def _series(name, obj):
+                if isinstance(obj, h5py.Dataset):
+                    series[name] = Series(obj[()], tuple(json.loads(obj.attrs["labels"])),
+                                          str(obj.attrs["unit"]))
+
+            def _scalar(name, obj):
+                if isinstance(obj, h5py.Dataset):
+                    scalars[name] = (float(obj[()]), str(obj.attrs["unit"]))
+
+            f["series"].visititems(_series)
+            f["scalars"].visititems(_scalar)
             prov = {k: _maybe_json(v) for k, v in f["provenance"].attrs.items()}
             prov.setdefault("created_utc", str(f.attrs["created_utc"]))
             solver = {k: json.loads(v) for k, v in f["solver"].attrs.items()}

@@ -38,6 +38,9 @@ def synthetic_functions() -> list:
         SimmSpline([0.0, 0.7], [1.0, -2.0]),           # n = 2: straight line
         SimmSpline([0.0, 0.4, 1.1], [0.0, 0.3, -0.2]),  # n = 3: no end-condition terms
         NaturalCubicSpline(x[:6], y[:6]),
+        # a repeated knot: OpenSim floors the spacing at 1e-7 and carries on
+        SimmSpline([0.0, 0.5, 0.5, 1.2, 2.0], [0.0, 0.2, 0.2, -0.1, 0.3]),
+        PiecewiseLinearFunction([0.0, 0.5, 0.5, 1.0], [0.0, 1.0, 2.0, 1.5]),
         PiecewiseLinearFunction(x, y),
         PiecewiseConstantFunction(x[:5], y[:5]),
         MultiplierFunction(SimmSpline(x, y), 1.37),
@@ -87,7 +90,7 @@ def test_values_and_derivatives_equal_opensim(opensim, shared):
     """Value, 1st and 2nd derivative agree with OpenSim's calcValue / calcDerivative."""
     rng = np.random.default_rng(3)
     funcs = synthetic_functions() + model_functions(shared)
-    assert len(funcs) > 200  # the three models hold ~400 function elements
+    assert len(funcs) > 250  # the three models hold 254 top-level function elements
     mvps = [MultivariatePolynomialFunction(2, 3, rng.uniform(-1, 1, 10)),
             MultivariatePolynomialFunction(3, 2, rng.uniform(-1, 1, 10)),
             MultivariatePolynomialFunction(1, 4, rng.uniform(-1, 1, 5))]
@@ -115,7 +118,8 @@ def test_values_and_derivatives_equal_opensim(opensim, shared):
         np.testing.assert_allclose(f(p), out[f"value_{i}"], rtol=0, atol=1e-12)
         grad = np.stack([f.derivative(p, component=k) for k in range(f.dimension)], 1)
         np.testing.assert_allclose(grad, out[f"d1_{i}"], rtol=0, atol=1e-12)
-    print("worst relative differences:", {k: v for k, v in worst.items() if v})
+    print("max |ours - OpenSim| / max(1, |OpenSim|) over", len(funcs), "functions:",
+          max(worst.values()))
 
 
 def test_symbolic_equals_numeric_and_ad_matches_finite_differences():
@@ -173,6 +177,45 @@ def test_input_kinds_and_shapes():
     assert m.as_casadi()(ca.DM([1.0, 10.0])) == pytest.approx(23.5)
 
 
+def test_multivariate_polynomial_closed_form_and_ad():
+    rng = np.random.default_rng(4)
+    f = MultivariatePolynomialFunction(3, 3, rng.uniform(-1, 1, 20))
+    p = rng.uniform(-1.2, 1.2, (9, 3))
+    # the Horner tree against the plain sum of monomials
+    direct = sum(c * np.prod(p ** np.array(e), axis=1)
+                 for c, e in zip(f.coefficients, f.exponents))
+    np.testing.assert_allclose(f(p), direct, rtol=1e-13, atol=1e-14)
+    x = ca.SX.sym("x", 3)
+    grad = ca.Function("g", [x], [ca.gradient(f(x), x)])
+    for row in p:
+        ours = [f.derivative(row, component=k) for k in range(3)]
+        np.testing.assert_allclose(np.asarray(grad(row)).ravel(), ours, rtol=1e-13,
+                                   atol=1e-14)
+    assert f.exponents[:4] == [(0, 0, 0), (0, 0, 1), (0, 0, 2), (0, 0, 3)]
+
+
+def test_time_derivatives_chain_rule():
+    """d/dt f(q(t)) and d2/dt2 f(q(t)) against AD of the composed function of t."""
+    f = SimmSpline([-1.0, -0.2, 0.5, 1.3, 2.0], [0.1, -0.3, 0.4, 0.2, 0.9])
+    t = ca.SX.sym("t")
+    q = 0.3 + 0.8 * ca.sin(2 * t)  # passes through several knot intervals
+    qd = ca.jacobian(q, t)
+    qdd = ca.jacobian(qd, t)
+    y, yd, ydd = f.time_derivatives(q, qd, qdd)
+    ad_d = ca.jacobian(f(q), t)
+    ad_dd = ca.jacobian(ad_d, t)
+    F = ca.Function("F", [t], [yd - ad_d, ydd - ad_dd, y - f(q)])
+    for tv in np.linspace(0.0, 3.0, 23):
+        for v in F(tv):
+            assert abs(float(v)) <= 1e-12
+    # numeric inputs give the same numbers as the symbolic ones
+    tv = 0.7
+    qv, qdv, qddv = (float(ca.Function("g", [t], [e])(tv)) for e in (q, qd, qdd))
+    num = f.time_derivatives(qv, qdv, qddv)
+    sym = ca.Function("s", [t], list(f.time_derivatives(q, qd, qdd)))(tv)
+    np.testing.assert_allclose(num, [float(v) for v in sym], rtol=1e-13, atol=1e-15)
+
+
 def test_closed_forms():
     """Identities independent of OpenSim: interpolation, exact reproduction, extrapolation."""
     x = np.array([0.0, 0.3, 0.9, 1.4, 2.0])
@@ -210,7 +253,7 @@ def test_round_trip_and_wrapper_forms(shared):
                        "<scale>3</scale></MultiplierFunction>")
     assert parse_function(mf, "mf") == MultiplierFunction(LinearFunction(2, 1), 3.0)
     # GCVSpline: OpenSim refits from (x, y, error_variance); stored coefficients ignored
-    g = synthetic_functions()[12]
+    g = next(f for f in synthetic_functions() if isinstance(f, GCVSpline))
     elem = g.to_xml()
     elem.find("coefficients").text = " ".join(["0"] * len(g.x))
     assert parse_function(elem, "gcv") == g
@@ -219,7 +262,9 @@ def test_round_trip_and_wrapper_forms(shared):
 @pytest.mark.parametrize("text, fragment", [
     ("<StepFunction><start_time>0</start_time></StepFunction>", "<StepFunction>"),
     ("<function><Sine><amplitude>1</amplitude></Sine></function>", "<Sine>"),
-    ("<SimmSpline><x>0 1 1</x><y>0 1 2</y></SimmSpline>", "strictly increasing"),
+    ("<SimmSpline><x>0 1 0.5</x><y>0 1 2</y></SimmSpline>", "x values decrease"),
+    ("<GCVSpline><half_order>1</half_order><x>0 1 1 2</x><y>0 1 2 3</y></GCVSpline>",
+     "strictly increasing"),
     ("<SimmSpline><x>0 1 2</x><y>0 1</y></SimmSpline>", "y has 2"),
     ("<SimmSpline><x>0</x><y>0</y></SimmSpline>", "at least 2"),
     ("<SimmSpline><x>0 a 2</x><y>0 1 2</y></SimmSpline>", "not a list of numbers"),

@@ -67,3 +67,13 @@ def test_bad_shapes_and_files(tmp_path):
     bad.write_text("not hdf5")
     with pytest.raises(FileFormatError, match="x.h5"):
         Result.load(bad)
+
+
+def test_nested_names_and_timeless_results(tmp_path):
+    r = Result(kind="glide_drag", name="g", time=np.zeros(0),
+               series={"squared/activation": Series(np.ones((3, 1)), ("a",), "1"),
+                       "speed": Series(np.array([1.0, 1.5, 2.0]), ("speed",), "m/s")},
+               scalars={"squared/peak": (0.5, "1")})
+    back = Result.load(r.save(tmp_path / "g.h5"))
+    assert set(back.series) == {"squared/activation", "speed"}
+    assert back.scalars["squared/peak"] == (0.5, "1") and back.time.size == 0

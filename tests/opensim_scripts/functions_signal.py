@@ -1,10 +1,14 @@
 """OpenSim reference for swimopt.signal: pad + lowpassIIR and GCVSplineSet on a .mot.
 
 Inputs: ``path`` (.mot/.sto), ``columns`` (labels), ``cutoff`` (Hz, <= 0: no
-filtering), ``fir_order`` (optional: lowpassFIR of this order instead), ``points`` (times at which to evaluate the splines; the storage times are
-added in the outputs as ``time``). Outputs: ``time`` and ``data`` (n, k) of the
+filtering), ``fir_order`` (optional: lowpassFIR of this order instead), ``points``
+(times at which to evaluate the splines; the storage times are added in the outputs
+as ``time``). Outputs: ``time`` and ``data`` (n, k) of the
 processed storage (after ``pad(size // 2)`` and ``lowpassIIR(cutoff)``), and
-``value``/``d1``/``d2`` (len(points), k) of ``GCVSplineSet(5, storage)``.
+``value``/``d1``/``d2`` (len(points), k) of ``GCVSplineSet(5, storage)``. With
+``model`` and ``time_range``: rotational columns are converted to radians with the
+model's SimbodyEngine before the splines (as InverseDynamicsTool does); outputs also
+``rotational`` (k,) and ``rows`` (first and last analysis row, Storage::findIndex).
 """
 import numpy as np
 import opensim as osim
@@ -18,6 +22,21 @@ if inp["cutoff"] > 0:
         store.lowpassFIR(int(inp["fir_order"]), float(inp["cutoff"]))
     else:
         store.lowpassIIR(float(inp["cutoff"]))
+extra = {}
+if inp.get("model"):
+    # InverseDynamicsTool: degrees -> radians after filtering, analysis rows from
+    # findIndex over the time range
+    model = osim.Model(inp["model"])
+    model.initSystem()
+    if store.isInDegrees():
+        model.getSimbodyEngine().convertDegreesToRadians(store)
+    coords = model.getCoordinateSet()
+    extra["rotational"] = np.array([
+        coords.get(c).getMotionType() == 1 for c in inp["columns"]])
+    t0, t1 = inp["time_range"]
+    start = max(store.getFirstTime(), t0)
+    final = min(store.getLastTime(), t1)
+    extra["rows"] = np.array([store.findIndex(start), store.findIndex(final)])
 t = osim.ArrayDouble()
 store.getTimeColumn(t)
 time = np.array([t.get(i) for i in range(t.getSize())])
@@ -41,4 +60,4 @@ for k, label in enumerate(inp["columns"]):
         value[j, k] = f.calcValue(v)
         d1[j, k] = f.calcDerivative(one, v)
         d2[j, k] = f.calcDerivative(two, v)
-save_outputs(time=time, data=data, value=value, d1=d1, d2=d2)
+save_outputs(time=time, data=data, value=value, d1=d1, d2=d2, **extra)

@@ -1,0 +1,95 @@
+"""Problem files, `swimopt run` and `swimopt report`: strictness, storage, reproducibility."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swimopt.cli import main
+from swimopt.errors import ConfigError
+from swimopt.problem import load_problem
+from swimopt.result import Result
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+
+GLIDE = """[problem]
+name = "g"
+kind = "glide_drag"
+
+[glide_drag]
+speeds = [1.0, 2.0]
+"""
+
+
+def _write(tmp_path, text, name="p.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_glide_problem_runs_stores_and_reports(tmp_path, capsys):
+    p = _write(tmp_path, GLIDE)
+    assert main(["run", str(p), "--out", str(tmp_path / "out"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    res = Result.load(tmp_path / "out" / "solution.h5")
+    assert res.kind == "glide_drag" and res.provenance["problem_text"] == GLIDE
+    # The stored drag is the SWUM glide of the shipped seed body (independent call).
+    from swimopt.body import load_body
+    from swimopt.swum import glide_drag
+
+    ref = glide_drag(load_body(), [1.0, 2.0])["drag_N"]
+    np.testing.assert_allclose(res.series["drag"].values[:, 0], ref, rtol=1e-14)
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "Passive glide drag" in html and "<svg" in html and "Provenance" in html
+    assert (tmp_path / "out" / "figures" / "glide_drag.png").exists()
+    assert (tmp_path / "out" / "figures" / "glide_drag.svg").exists()
+    assert summary["report"].endswith("report.html")
+
+
+def test_same_problem_twice_gives_identical_numbers(tmp_path):
+    p = _write(tmp_path, GLIDE)
+    for d in ("a", "b"):
+        assert main(["run", str(p), "--out", str(tmp_path / d), "--no-report"]) == 0
+    a, b = (Result.load(tmp_path / d / "solution.h5") for d in ("a", "b"))
+    for k in a.series:
+        np.testing.assert_array_equal(a.series[k].values, b.series[k].values)
+
+
+@pytest.mark.parametrize("text, key", [
+    (GLIDE + "speedz = 1\n", "glide_drag.speedz"),
+    (GLIDE.replace('kind = "glide_drag"', 'kind = "glide_drag"\ncolour = 1'), "problem.colour"),
+    (GLIDE.replace("speeds = [1.0, 2.0]", 'speeds = "fast"'), "glide_drag.speeds"),
+    (GLIDE.replace("speeds = [1.0, 2.0]", ""), "glide_drag.speeds"),
+    (GLIDE.replace('kind = "glide_drag"', 'kind = "glide"'), "problem.kind"),
+    (GLIDE + 'body = "nowhere.toml"\n', "glide_drag.body"),
+])
+def test_bad_problem_files_name_the_key(tmp_path, capsys, text, key):
+    p = _write(tmp_path, text)
+    with pytest.raises(ConfigError if "nowhere" not in text else FileNotFoundError) as exc:
+        load_problem(p)
+    assert key in str(exc.value)
+    assert main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and key in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_invalid_toml_reports_line(tmp_path):
+    p = _write(tmp_path, "[problem]\nname = \n")
+    with pytest.raises(ConfigError, match=r"p\.toml:2"):
+        load_problem(p)
+
+
+def test_report_command_needs_existing_results(tmp_path, capsys):
+    assert main(["report", str(tmp_path / "none.h5"), "--out", str(tmp_path / "r.html")]) == 2
+    assert "none.h5" in capsys.readouterr().err
+
+
+def test_shipped_problem_files_parse():
+    files = sorted(PROBLEMS.glob("*.toml"))
+    assert files, "problems/ holds the shipped problem files"
+    for f in files:
+        try:
+            load_problem(f)
+        except FileNotFoundError as exc:   # validation problems need ../shared
+            assert "shared" in str(exc)

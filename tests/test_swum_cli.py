@@ -1,0 +1,103 @@
+"""``swimopt swum drag``: output formats, body selection and bad input."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from swimopt.body import default_body_path, load_body
+from swimopt.cli import main
+from swimopt.swum import glide_drag
+
+
+def run(capsys, *argv):
+    rc = main(["swum", "drag", *argv])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_json_output_default_body(capsys):
+    rc, out, err = run(capsys, "--speeds", "1.0,1.5,2.0", "--json")
+    assert rc == 0 and err == ""
+    doc = json.loads(out)
+    assert {"speeds_m_s", "drag_N", "body", "coefficients"} <= set(doc)
+    assert doc["speeds_m_s"] == [1.0, 1.5, 2.0]
+    ref = glide_drag(load_body(), [1.0, 1.5, 2.0])["drag_N"]   # the seed subject
+    np.testing.assert_allclose(doc["drag_N"], ref, rtol=1e-12)
+    assert "seed" in doc["body"]
+    co = doc["coefficients"]
+    assert (co["cn"], co["ct"], co["ca"], co["p"], co["rho"]) == \
+        (1.077492593, 0.036, 0.650845054, 0.0, 997.0)
+    assert doc["depth_m"] == 0.5 and doc["min_submerged_fraction"] == 1.0
+
+
+def test_text_output_one_row_per_speed(capsys):
+    rc, out, err = run(capsys, "--speeds", "0.8, 1.2", "--depth", "1.0")
+    assert rc == 0
+    rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit()]
+    assert [float(r[0]) for r in rows] == [0.8, 1.2]
+    ref = glide_drag(load_body(), [0.8, 1.2], depth=1.0)["drag_N"]
+    np.testing.assert_allclose([float(r[1]) for r in rows], ref, atol=5e-4)
+
+
+def test_swumsuit_and_toml_bodies(capsys, shared, tmp_path):
+    dat = shared / "data/swumsuit/standard_crawl/body_geometry.dat"
+    rc, out, _ = run(capsys, "--body", str(dat), "--speeds", "1.0,2.0", "--json")
+    assert rc == 0
+    doc = json.loads(out)
+    assert 17.0 <= doc["drag_N"][0] <= 34.5 and 76.5 <= doc["drag_N"][1] <= 138.0
+    from swimopt.body import write_body_toml
+    from swimopt.swumsuit import read_body_geometry
+
+    p = tmp_path / "crawl.toml"
+    write_body_toml(read_body_geometry(dat), p)
+    rc, out2, _ = run(capsys, "--body", str(p), "--speeds", "1.0,2.0", "--json")
+    assert rc == 0
+    np.testing.assert_allclose(json.loads(out2)["drag_N"], doc["drag_N"], rtol=1e-12)
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--speeds", "1.0,fast"], "--speeds"),
+    (["--speeds", "1.0,nan"], "--speeds"),
+    (["--speeds", "1.0", "--depth", "-1"], "--depth"),
+    (["--speeds", "1.0", "--body", "missing.toml"], "missing.toml"),
+    (["--speeds", "1.0", "--body", "body.xyz"], "body.xyz"),
+])
+def test_bad_arguments_exit_2_with_one_line(capsys, tmp_path, monkeypatch, argv, needle):
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = run(capsys, *argv)
+    assert rc == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and needle in err and err.startswith("swimopt: error:")
+    assert list(tmp_path.iterdir()) == []   # nothing written
+
+
+def test_malformed_body_file_exit_2(capsys, tmp_path, shared, monkeypatch):
+    lines = (shared / "data/swumsuit/standard_crawl/body_geometry.dat").read_text().splitlines()
+    lines[3] = lines[3] + " 0.5"
+    bad = tmp_path / "in" / "body_geometry.dat"
+    bad.parent.mkdir()
+    bad.write_text("\n".join(lines))
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = run(capsys, "--speeds", "1.0", "--body", str(bad))
+    assert rc == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and f"{bad}:4" in err
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["body_geometry.dat", "in"]
+    text = (tmp_path / "bad.toml")
+    src = default_body_path().read_text()
+    text.write_text(src.replace("[segments.neck]\n", "[segments.neck]\nradius = 2\n"))
+    rc, out, err = run(capsys, "--speeds", "1.0", "--body", str(text))
+    assert rc == 2 and "segments.neck.radius" in err and len(err.strip().splitlines()) == 1
+
+
+def test_console_entry_point_subprocess():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "swimopt", "swum", "drag", "--speeds", "1.0", "--json"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["drag_N"][0] > 0
+    r = subprocess.run([sys.executable, "-m", "swimopt", "swum", "drag", "--speeds", "x"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and r.stdout == ""
