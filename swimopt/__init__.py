@@ -3,11 +3,33 @@
 SWUM fluid forces, multibody equations of motion and Hill muscles as symbolic CasADi
 functions, assembled into static and direct-collocation optimisation problems solved
 with Ipopt.
+
+The public names below are imported lazily (casadi is loaded on first use), so that
+``import swimopt`` and ``swimopt --help`` stay fast.
 """
+from __future__ import annotations
+
+import importlib
+
 from .errors import (ConfigError, DataError, FileFormatError, MissingFileError, ModelError,
                      SolveError, SwimoptError)
 
 __version__ = "0.1.0"
+
+# public name -> submodule that defines it
+_LAZY = {
+    "load_model": "model", "Model": "model", "BodyLoad": "model",
+    "load_body": "body", "Body": "body", "Segment": "body",
+    "FluidCoefficients": "swum", "body_wrench_function": "swum",
+    "added_mass_function": "swum", "glide_drag": "swum",
+    "MuscleParameters": "muscles",
+    "Table": "storage", "read_storage": "storage", "write_storage": "storage",
+    "MarkerData": "trc", "read_trc": "trc", "write_trc": "trc",
+    "read_external_loads": "loads", "write_external_loads": "loads",
+    "Motion": "motion", "motion_from_table": "motion",
+    "Result": "result",
+    "load_problem": "problem", "run_problem": "problem",
+}
 
 __all__ = [
     "__version__",
@@ -18,4 +40,13 @@ __all__ = [
     "DataError",
     "SolveError",
     "MissingFileError",
+    *sorted(_LAZY),
 ]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'swimopt' has no attribute {name!r}")
