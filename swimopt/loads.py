@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError, DataError, FileFormatError
+from .errors import ConfigError, DataError, FileFormatError, MissingFileError
 from .storage import Table, atomic_write_text, read_storage, write_storage
 
 __all__ = ["ExternalForce", "ExternalLoads", "AppliedLoad", "read_external_loads",
@@ -284,7 +284,8 @@ def _parse_xml(path: Path) -> ET.Element:
     try:
         return ET.parse(path).getroot()
     except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: file not found") from None
+        raise MissingFileError("file not found", where=str(path),
+                               hint="check the path (relative to the current folder)") from None
     except ET.ParseError as e:
         raise FileFormatError(f"malformed XML ({e})", where=f"{path}:{e.position[0]}") from None
 

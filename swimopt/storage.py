@@ -52,7 +52,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from .errors import DataError, FileFormatError
+from .errors import DataError, FileFormatError, MissingFileError
 
 __all__ = ["Table", "read_storage", "write_storage", "atomic_write_text"]
 
@@ -228,7 +228,8 @@ def _read_lines(path: Path) -> list[str]:
     try:
         text = path.read_text(encoding="utf-8-sig", errors="replace")  # tolerate a BOM
     except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: file not found") from None
+        raise MissingFileError("file not found", where=str(path),
+                               hint="check the path (relative to the current folder)") from None
     return text.splitlines()
 
 
