@@ -90,7 +90,7 @@ import numpy as np
 from . import multibody as mb
 from . import signal as sg
 from .errors import ConfigError, DataError, ModelError
-from .functions import GCVSpline, LinearFunction
+from .functions import GCVSpline
 from .loads import ExternalLoads
 from .storage import Table
 
@@ -172,32 +172,11 @@ class Motion:
 
 def motion_type(model, name: str) -> str:
     """OpenSim 4.6's motion type of a coordinate: 'rotational', 'translational' or
-    'coupled'.
-
-    CustomJoint (``CustomJoint::constructCoordinates``): for every TransformAxis that
-    uses the coordinate, a ``LinearFunction`` of slope +1 or -1 makes it Rotational
-    (axes 1-3) or Translational (axes 4-6) -- the last such axis wins -- and any other
-    function (scaled, nonlinear, MultiplierFunction) makes it Coupled unless a pure
-    axis already classified it. Other joints: by kind (pin: rotational, slider:
-    translational, ...), as in the model.
-    """
-    skel = model.skeleton
-    coord = next((c for c in skel.coordinates if c.name == name), None)
+    'coupled' (the importer applies OpenSim's CustomJoint rule, see swimopt.osim)."""
+    coord = next((c for c in model.skeleton.coordinates if c.name == name), None)
     if coord is None:
         raise ModelError(f"no coordinate {name!r}", where="CoordinateSet")
-    joint = next((j for j in skel.joints if name in j.coordinates), None)
-    if joint is None or joint.kind != "custom" or joint.transform is None:
-        return coord.motion_type
-    mt = None
-    for k, ax in enumerate(joint.transform):
-        if name not in ax.coordinates:
-            continue
-        f = ax.function
-        if isinstance(f, LinearFunction) and f.slope in (1.0, -1.0):
-            mt = "rotational" if k < 3 else "translational"
-        elif mt is None:
-            mt = "coupled"
-    return mt or coord.motion_type
+    return coord.motion_type
 
 
 def tree_order(model) -> list[str]:

@@ -728,7 +728,7 @@ def _rnea(skel, q, u, ud, W):
 def mass_matrix_function(skel: Skeleton) -> ca.Function:
     """'mass_matrix': q -> M (n x n), d tau / d qdd of the RNEA (by AD)."""
     nb = len(skel.bodies)
-    q, u, ud = _sym(skel, "q"), _sym(skel, "qd"), _sym(skel, "qdd")
+    q, ud = _sym(skel, "q"), _sym(skel, "qdd")
     tau = _rnea(skel, q, ca.SX.zeros(q.shape[0]), ud, ca.SX.zeros(6, nb))
     M = ca.jacobian(tau, ud)
     M = ca.substitute(M, ud, ca.SX.zeros(ud.shape[0]))

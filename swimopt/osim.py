@@ -465,6 +465,9 @@ def _read_joint(j, frames: _Frames, src: str):
                              f"which its SpatialTransform uses them {used}", where=where,
                              hint="list the coordinates in order of first use "
                              "(rotation1..3, translation1..3)")
+        # OpenSim's CustomJoint::constructCoordinates: an axis whose function is a
+        # LinearFunction of slope ±1 of this coordinate alone makes it Rotational (axes
+        # 1-3) or Translational (4-6); the last such axis wins; otherwise Coupled.
         motions = []
         for cn in cnames:
             mt = "coupled"
@@ -473,7 +476,6 @@ def _read_joint(j, frames: _Frames, src: str):
                         and isinstance(ta.function, LinearFunction)
                         and abs(ta.function.slope) == 1.0):
                     mt = "rotational" if k < 3 else "translational"
-                    break
             motions.append(mt)
     else:
         motions = list(_MOTION[kind])

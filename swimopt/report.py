@@ -8,7 +8,6 @@ listed in :data:`SECTIONS`; a section returns None when its data are absent.
 """
 from __future__ import annotations
 
-import base64
 import html
 import io
 import json
