@@ -201,8 +201,10 @@ class _Reader:
         t = self.text(self.tool if elem is None else elem, key)
         return _bool(t, self.where(where_key or key)) if t else default
 
-    def vector(self, key: str, n: int) -> np.ndarray:
+    def vector(self, key: str, n: int, default=None) -> np.ndarray:
         t = self.text(self.tool, key)
+        if not t and default is not None:
+            return np.asarray(default, float)
         try:
             v = np.array([_float(s) for s in t.split()], float)
         except ValueError:
@@ -269,7 +271,7 @@ def read_ik_setup(path: str | os.PathLike) -> IKSetup:
     return IKSetup(
         path=path, name=r.tool.get("name", ""), model_file=r.file("model_file"),
         marker_file=r.file("marker_file"), coordinate_file=r.file("coordinate_file"),
-        time_range=r.vector("time_range", 2), tasks=tuple(tasks),
+        time_range=r.vector("time_range", 2, default=(-np.inf, np.inf)), tasks=tuple(tasks),
         output_motion_file=r.file("output_motion_file", base=r.base),
         results_directory=r.results(), accuracy=r.number("accuracy", 1e-5),
         constraint_weight=r.number("constraint_weight", float("inf")),

@@ -148,3 +148,13 @@ def test_files_written_by_opensim_46(opensim, tmp_path):
     assert s.results_directory == tmp_path / "so_results" and s.speeds_file is None
     with pytest.raises(ConfigError, match="residuals.xml"):
         s.validate()
+
+
+def test_ik_setup_without_time_range_means_whole_trial(tmp_path):
+    """OpenSim's IK tool defaults to the whole trial when time_range is absent."""
+    p = tmp_path / "ik.xml"
+    p.write_text('<?xml version="1.0"?><OpenSimDocument Version="40000">'
+                 '<InverseKinematicsTool name="t"><model_file>m.osim</model_file>'
+                 '<marker_file>x.trc</marker_file></InverseKinematicsTool></OpenSimDocument>')
+    s = read_ik_setup(p)
+    assert s.time_range[0] == -np.inf and s.time_range[1] == np.inf
