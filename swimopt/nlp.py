@@ -55,7 +55,7 @@ class NLP:
     objective_terms: Mapping[str, ca.SX | ca.MX] = field(default_factory=dict)
     p: ca.SX | ca.MX | None = None
     p0: np.ndarray | None = None
-    unpack: Callable[[np.ndarray], dict] | None = None
+    unpack: Callable[[np.ndarray], object] | None = None
     name: str = "nlp"
 
     def __post_init__(self):
