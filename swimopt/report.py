@@ -135,8 +135,225 @@ def section_provenance(results: Sequence[Result], figs: Figures) -> str | None:
     return "\n".join(parts)
 
 
+# -- muscle activations (static optimisation, collocation) --------------------------------
+
+THRESHOLD = 0.1   # on/off activation threshold of the seed paper [S001]
+
+# Functional groups, matched on Gait2392 and Rajagopal muscle names (right side).
+MUSCLE_GROUPS: dict[str, tuple[str, ...]] = {
+    "biceps femoris LH": ("bifemlh_r", "bflh_r"),
+    "semitendinosus": ("semiten_r",),
+    "tibialis anterior": ("tib_ant_r", "tibant_r"),
+    "rectus femoris": ("rect_fem_r", "recfem_r"),
+    "vastus lateralis/medialis": ("vas_lat_r", "vas_med_r", "vaslat_r", "vasmed_r"),
+    "gluteus maximus": ("glut_max1_r", "glut_max2_r", "glut_max3_r", "glmax1_r", "glmax2_r",
+                        "glmax3_r"),
+    "adductor magnus/longus": ("add_mag1_r", "add_mag2_r", "add_mag3_r", "add_long_r",
+                               "addmagProx_r", "addmagMid_r", "addmagDist_r", "addmagIsch_r",
+                               "addlong_r"),
+    "tensor fasciae latae": ("tfl_r",),
+    "gastrocnemius medialis": ("med_gas_r", "gasmed_r"),
+}
+
+# Synthesised EMG windows, % of the kick cycle (0 % = start of leg recovery), main and
+# secondary bursts (REFERENCE.md §10.5; for judging shape, not for grading).
+EMG_WINDOWS: dict[str, tuple[tuple[float, float], ...]] = {
+    "biceps femoris LH": ((2, 30), (45, 62)),
+    "semitendinosus": ((2, 30), (48, 60)),
+    "tibialis anterior": ((15, 42),),
+    "rectus femoris": ((10, 28), (30, 55)),
+    "vastus lateralis/medialis": ((30, 57),),
+    "gluteus maximus": ((32, 58),),
+    "adductor magnus/longus": ((42, 62), (0, 5)),
+    "tensor fasciae latae": ((15, 40),),
+    "gastrocnemius medialis": ((48, 65), (5, 25)),
+}
+
+# Agonist–antagonist pairs for the co-activation index.
+COACTIVATION_PAIRS = (
+    ("knee: rectus femoris / biceps femoris LH", "rectus femoris", "biceps femoris LH"),
+    ("knee: vasti / semitendinosus", "vastus lateralis/medialis", "semitendinosus"),
+    ("ankle: tibialis anterior / gastrocnemius medialis", "tibialis anterior",
+     "gastrocnemius medialis"),
+    ("hip: gluteus maximus / rectus femoris", "gluteus maximus", "rectus femoris"),
+)
+
+
+def _integral(y: np.ndarray, t: np.ndarray) -> float:
+    """Trapezoidal ∫y dt."""
+    return float(np.sum((y[1:] + y[:-1]) * np.diff(t)) / 2)
+
+
+def _cases(results: Sequence[Result]) -> list[tuple[str, Result, str]]:
+    """(label, result, series prefix) of every activation set in the results."""
+    out = []
+    for r in results:
+        for key in sorted(r.series):
+            if key == "activations" or key.endswith("/activations"):
+                prefix = key[: -len("activations")]
+                label = r.name + (f" · {prefix.rstrip('/')}" if prefix else "")
+                out.append((label, r, prefix))
+    return out
+
+
+def _cycle_percent(r: Result) -> np.ndarray:
+    t = r.time - r.time[0]
+    T = r.scalars.get("cycle_time", (t[-1] if t.size else 1.0, "s"))[0] or 1.0
+    return 100.0 * t / T
+
+
+def _group_activation(r: Result, prefix: str, group: str) -> np.ndarray | None:
+    s = r.series[prefix + "activations"]
+    cols = [s.labels.index(m) for m in MUSCLE_GROUPS[group] if m in s.labels]
+    return s.values[:, cols].mean(axis=1) if cols else None
+
+
+def _bursts(pct: np.ndarray, a: np.ndarray) -> list[tuple[float, float]]:
+    on = a >= THRESHOLD
+    out, start = [], None
+    for i, flag in enumerate(on):
+        if flag and start is None:
+            start = pct[i]
+        if not flag and start is not None:
+            out.append((start, pct[i - 1]))
+            start = None
+    if start is not None:
+        out.append((start, pct[-1]))
+    return out
+
+
+def section_activations(results: Sequence[Result], figs: Figures) -> str | None:
+    cases = _cases(results)
+    if not cases:
+        return None
+    import matplotlib.pyplot as plt
+
+    parts = ["<h2>Muscle activations</h2>",
+             f"<p>Activation on/off threshold {THRESHOLD} (seed paper). Time as % of the "
+             "cycle (0 % = start of the leg recovery for the kick).</p>"]
+    for i, (label, r, prefix) in enumerate(cases):
+        s = r.series[prefix + "activations"]
+        pct = _cycle_percent(r)
+        order = np.argsort(-s.values.max(axis=0))
+        show = order[: min(40, len(order))]
+        fig, ax = plt.subplots(figsize=(7.5, 0.18 * len(show) + 1.5))
+        im = ax.imshow(s.values[:, show].T, aspect="auto", origin="upper", vmin=0,
+                       vmax=max(1.0, float(s.values.max())), cmap="viridis",
+                       extent=(pct[0], pct[-1], len(show) - 0.5, -0.5))
+        ax.set_yticks(range(len(show)), [s.labels[j] for j in show], fontsize=6)
+        ax.set_xlabel("% cycle")
+        fig.colorbar(im, ax=ax, label="activation")
+        parts.append(figs.add(fig, f"activation_heatmap_{i}", f"{label}: activations "
+                              f"(the {len(show)} most active muscles)"))
+        fig, ax = plt.subplots(figsize=(7.5, 3.6))
+        for group in MUSCLE_GROUPS:
+            a = _group_activation(r, prefix, group)
+            if a is not None:
+                ax.plot(pct, a, label=group, lw=1.4)
+        ax.axhline(THRESHOLD, color="k", ls=":", lw=1)
+        ax.set_xlabel("% cycle")
+        ax.set_ylabel("activation")
+        ax.legend(fontsize=6, ncol=2)
+        ax.grid(alpha=0.3)
+        parts.append(figs.add(fig, f"activation_curves_{i}", f"{label}: activation of the "
+                              "key kick muscle groups (right leg, mean within a group)"))
+    parts.append(_timing(cases, figs))
+    if len(cases) > 1:
+        parts.append(_comparison(cases, figs))
+    return "\n".join(p for p in parts if p)
+
+
+def _timing(cases, figs: Figures) -> str:
+    import matplotlib.pyplot as plt
+
+    groups = list(MUSCLE_GROUPS)
+    fig, ax = plt.subplots(figsize=(7.5, 0.45 * len(groups) + 1.2))
+    h = 0.8 / max(len(cases), 1)
+    rows = []
+    for g_i, group in enumerate(groups):
+        for lo, hi in EMG_WINDOWS.get(group, ()):
+            ax.add_patch(plt.Rectangle((lo, g_i - 0.45), hi - lo, 0.9, color="0.85", lw=0))
+        for c_i, (label, r, prefix) in enumerate(cases):
+            a = _group_activation(r, prefix, group)
+            if a is None:
+                continue
+            pct = _cycle_percent(r)
+            for lo, hi in _bursts(pct, a):
+                y = g_i - 0.4 + c_i * h
+                ax.add_patch(plt.Rectangle((lo, y), max(hi - lo, 0.3), h * 0.9,
+                                           color=f"C{c_i}", lw=0))
+            bursts = _bursts(pct, a)
+            dur = sum(hi - lo for lo, hi in bursts)
+            rows.append((group, label, "; ".join(f"{lo:.0f}–{hi:.0f} %" for lo, hi in bursts)
+                         or "never above threshold", dur))
+    ax.set_xlim(0, 100)
+    ax.set_ylim(len(groups) - 0.5, -0.5)
+    ax.set_yticks(range(len(groups)), groups, fontsize=7)
+    ax.set_xlabel("% cycle")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=f"C{i}") for i in range(len(cases))]
+    handles.append(plt.Rectangle((0, 0), 1, 1, color="0.85"))
+    ax.legend(handles, [c[0] for c in cases] + ["EMG windows (synthesised, REFERENCE §10.5)"],
+              fontsize=6, loc="lower right")
+    html_fig = figs.add(fig, "activation_timing", f"Activation above {THRESHOLD} per muscle "
+                        "group and case, over the synthesised EMG windows (grey)")
+    return ("<h3>Activation timing</h3>" + html_fig +
+            _table(rows, ("muscle group", "case", f"bursts above {THRESHOLD}",
+                          "time above threshold (% cycle)")))
+
+
+def _comparison(cases, figs: Figures) -> str:
+    import matplotlib.pyplot as plt
+
+    # Peak activation per muscle, per case (muscles common to all cases).
+    labels = [c[0] for c in cases]
+    common = None
+    for _, r, prefix in cases:
+        names = set(r.series[prefix + "activations"].labels)
+        common = names if common is None else common & names
+    names = sorted(common or [])
+    peaks = np.array([[r.series[prefix + "activations"].column(n).max() for n in names]
+                      for _, r, prefix in cases])
+    order = np.argsort(-peaks.max(axis=0))[:30]
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    w = 0.8 / len(cases)
+    for i, lab in enumerate(labels):
+        ax.bar(np.arange(len(order)) + i * w, peaks[i, order], w, label=lab)
+    ax.set_xticks(np.arange(len(order)) + 0.4 - w / 2, [names[j] for j in order],
+                  rotation=90, fontsize=6)
+    ax.set_ylabel("peak activation")
+    ax.legend(fontsize=7)
+    parts = ["<h3>Criterion comparison</h3>",
+             figs.add(fig, "criterion_peaks", "Peak activation per muscle and criterion "
+                      "(the 30 muscles with the highest peaks)")]
+    rows = []
+    for lab, (_, r, prefix), pk in zip(labels, cases, peaks):
+        a = r.series[prefix + "activations"].values
+        crossings = int(np.sum(np.abs(np.diff((a >= THRESHOLD).astype(int), axis=0))))
+        rows.append((lab, float(pk.max()), float(np.mean(pk)),
+                     float(np.mean(a.max(axis=1))), crossings))
+    parts.append(_table(rows, ("case", "largest peak activation", "mean peak activation",
+                               "mean of the per-frame maximum (envelope)",
+                               f"threshold crossings ({THRESHOLD}) per cycle, all muscles")))
+    rows = []
+    for pair, g1, g2 in COACTIVATION_PAIRS:
+        for lab, (_, r, prefix) in zip(labels, cases):
+            a1, a2 = _group_activation(r, prefix, g1), _group_activation(r, prefix, g2)
+            if a1 is None or a2 is None:
+                continue
+            # Co-activation index: ∫min(a1, a2) / ∫max(a1, a2) (0 = reciprocal, 1 = equal).
+            den = _integral(np.maximum(a1, a2), r.time)
+            cci = _integral(np.minimum(a1, a2), r.time) / den if den > 0 else 0.0
+            rows.append((pair, lab, cci))
+    if rows:
+        parts.append("<p>Co-activation index ∫min(a₁, a₂) dt / ∫max(a₁, a₂) dt of "
+                     "agonist–antagonist pairs (group means).</p>")
+        parts.append(_table(rows, ("pair", "case", "co-activation index")))
+    return "\n".join(parts)
+
+
 SECTIONS: list[Callable[[Sequence[Result], Figures], str | None]] = [
     section_glide,
+    section_activations,
     section_scalars,
     section_provenance,
 ]
