@@ -19,7 +19,7 @@ from .errors import SwimoptError
 __all__ = ["main", "build_parser"]
 
 # Order = order in --help.
-_COMMAND_MODULES = ("swum", "id", "ik", "so", "scale", "inverse", "run", "report")
+_COMMAND_MODULES = ("swum", "id", "ik", "so", "scale", "inverse", "run", "report", "model")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,72 @@
+"""``swimopt model``: model utilities.
+
+``swimopt model build-swimmer --source RajagopalLaiUhlrich2023.osim [--out DIR]
+[--body BODY.toml] [--lung-volume LITRES] [--json]``: regenerate the default swimmer
+bundle (``swimmer.osim``, ``swum.toml``, ``ik_tasks.toml``; default folder
+``data/models/swimmer`` of the checkout) from the OpenSim source model and the SWUM body
+(default: the shipped seed subject). See data/README.md "Default swimmer model".
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from ..errors import ConfigError, MissingFileError
+
+__all__ = ["register"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("model", help="model utilities (default swimmer generator)",
+                              description="Model utilities.")
+    sub = p.add_subparsers(dest="model_command", metavar="SUBCOMMAND")
+    b = sub.add_parser(
+        "build-swimmer", help="regenerate the default swimmer from RajagopalLaiUhlrich2023",
+        description="Derive the default swimmer (185 cm, 82 kg; SWUM cones of S001 "
+        "Table A3 on a scaled RajagopalLaiUhlrich2023 skeleton) and write swimmer.osim, "
+        "swum.toml and ik_tasks.toml.")
+    b.add_argument("--source", metavar="PATH.osim", required=True,
+                   help="RajagopalLaiUhlrich2023.osim (opensim-models repository)")
+    b.add_argument("--out", metavar="DIR", default=None,
+                   help="output folder (default: data/models/swimmer of the checkout)")
+    b.add_argument("--body", metavar="PATH", default=None,
+                   help="SWUM body .toml (default: the shipped seed subject)")
+    b.add_argument("--lung-volume", metavar="LITRES", default=None,
+                   help="air in the chest cones in litres (default 4.4)")
+    b.add_argument("--json", action="store_true", help="print the build report as JSON")
+    b.set_defaults(func=_build)
+    p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
+
+
+def _build(args) -> int:
+    from ..body import load_body
+    from ..swimmer import DEFAULT_LUNG_VOLUME, build_swimmer, swimmer_path, write_swimmer
+
+    src = Path(args.source)
+    if not src.is_file():
+        raise MissingFileError("source model not found", where=str(src),
+                               hint="pass the path of RajagopalLaiUhlrich2023.osim")
+    lv = DEFAULT_LUNG_VOLUME
+    if args.lung_volume is not None:
+        try:
+            lv = float(args.lung_volume) * 1e-3
+        except ValueError:
+            raise ConfigError(f"{args.lung_volume!r} is not a number",
+                              where="--lung-volume", expected="litres, e.g. 4.4") from None
+        if not math.isfinite(lv) or lv < 0:
+            raise ConfigError(f"lung volume {args.lung_volume!r}", where="--lung-volume",
+                              expected="a finite volume >= 0 in litres")
+    body = load_body(args.body) if args.body else None
+    model, swum, report = build_swimmer(src, body, lung_volume=lv)
+    out = Path(args.out) if args.out else swimmer_path()
+    write_swimmer(out, model, swum, report)
+    if args.json:
+        print(json.dumps(report, indent=1, default=lambda o: o.tolist()
+                         if hasattr(o, "tolist") else str(o)))
+    else:
+        print(f"wrote {out}/swimmer.osim, swum.toml, ik_tasks.toml: "
+              f"length scale {report['length_scale']:.6f}, cone semi-axes x "
+              f"{report['axis_factor']:.6f}, total mass {report['total_mass_kg']:.3f} kg, "
+              f"chest density {report['chest_density']:.4f}")
+    return 0
