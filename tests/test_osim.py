@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from swimopt.actuators import CoordinateActuator, PointActuator, TorqueActuator
-from swimopt.errors import FileFormatError, ModelError
+from swimopt.errors import FileFormatError, ModelError, MissingFileError
 from swimopt.functions import (Constant, GCVSpline, LinearFunction, MultiplierFunction,
                                NaturalCubicSpline, PiecewiseLinearFunction,
                                PolynomialFunction, SimmSpline)
@@ -364,7 +364,7 @@ def test_bad_files(tmp_path):
                  "</OpenSimDocument>")
     with pytest.raises(FileFormatError, match="4.x format"):
         read_osim(p)
-    with pytest.raises(FileFormatError, match="not found"):
+    with pytest.raises(MissingFileError, match="not found"):
         load_model(tmp_path / "missing.osim")
 
 
