@@ -98,7 +98,7 @@ from __future__ import annotations
 import itertools
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence, Union
 
 import casadi as ca
@@ -125,6 +125,8 @@ __all__ = [
     "moment_arms",
     "lengthening_speed",
     "path_kinematics_function",
+    "rigid_root_coordinates",
+    "ellipsoid_wrap_numeric",
 ]
 
 Expr = Union[ca.SX, ca.MX]
@@ -149,6 +151,31 @@ _ROUNDOFF = 0.0000000000002
 
 
 # ============================================================================ records
+def _value(x):
+    if isinstance(x, np.ndarray):
+        return ("array", x.shape, tuple(x.ravel().tolist()))
+    if isinstance(x, Mapping):
+        return tuple(sorted((k, _value(v)) for k, v in x.items()))
+    if isinstance(x, (tuple, list)):
+        return tuple(_value(v) for v in x)
+    return x
+
+
+class _Value:
+    """Value equality and hashing for the frozen records (their arrays compared by
+    value; the display-only ``appearance`` ignored)."""
+
+    def _key(self):
+        return (type(self).__name__,) + tuple(
+            _value(getattr(self, f)) for f in self.__dataclass_fields__ if f != "appearance")
+
+    def __eq__(self, other):
+        return type(other) is type(self) and self._key() == other._key()
+
+    def __hash__(self):
+        return hash(self._key())
+
+
 def _v3(v, what: str, where: str) -> np.ndarray:
     a = np.asarray(v, dtype=float).reshape(-1)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
@@ -156,8 +183,8 @@ def _v3(v, what: str, where: str) -> np.ndarray:
     return a
 
 
-@dataclass(frozen=True)
-class PathPoint:
+@dataclass(frozen=True, eq=False)
+class PathPoint(_Value):
     """Point fixed in ``frame`` (a body name; ``location`` (3,) m in that body).
 
     ``frame_path`` keeps the socket text of the file (``/bodyset/femur_r``) for export.
@@ -180,7 +207,7 @@ class PathPoint:
         return ()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ConditionalPathPoint(PathPoint):
     """PathPoint active only while ``coordinate`` lies in ``range`` (rad or m), with
     OpenSim's tolerance :data:`CONDITIONAL_TOLERANCE` on both ends."""
@@ -203,7 +230,7 @@ class ConditionalPathPoint(PathPoint):
         return (self.coordinate,) if self.coordinate else ()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MovingPathPoint(PathPoint):
     """Point whose location in ``frame`` is ``(f_x(q_x), f_y(q_y), f_z(q_z))``.
 
@@ -234,8 +261,8 @@ _QUADRANTS = {"-x": (0, -1), "x": (0, 1), "+x": (0, 1), "-y": (1, -1), "y": (1, 
               "unassigned": (None, 0)}
 
 
-@dataclass(frozen=True)
-class WrapObject:
+@dataclass(frozen=True, eq=False)
+class WrapObject(_Value):
     """Base of the wrap objects: ``name``, ``body`` it is fixed in, ``translation`` (3,) m
     and ``xyz_body_rotation`` (3,) rad of its frame in the body, ``quadrant`` ('all',
     '+x', '-y', ...) and ``active``. ``appearance`` keeps the XML of <Appearance>."""
@@ -295,7 +322,7 @@ class WrapObject:
         return e
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class WrapCylinder(WrapObject):
     """Cylinder of ``radius`` (m) and ``length`` (m) along the wrap frame's z axis,
     centred at its origin."""
@@ -317,7 +344,7 @@ class WrapCylinder(WrapObject):
         ET.SubElement(e, "length").text = repr(float(self.length))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class WrapSphere(WrapObject):
     """Sphere of ``radius`` (m) centred at the wrap frame's origin."""
 
@@ -335,7 +362,7 @@ class WrapSphere(WrapObject):
         ET.SubElement(e, "radius").text = repr(float(self.radius))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class WrapEllipsoid(WrapObject):
     """Ellipsoid with semi-axes ``dimensions`` (3,) m along the wrap frame's axes."""
 
@@ -379,8 +406,8 @@ class PathWrap:
         return e
 
 
-@dataclass(frozen=True)
-class GeometryPath:
+@dataclass(frozen=True, eq=False)
+class GeometryPath(_Value):
     """An OpenSim GeometryPath: ``points`` in path order, ``wraps`` in PathWrapSet order
     and the ``wrap_objects`` they use (name -> object). ``appearance`` keeps the XML of
     the path's <Appearance> for export."""
@@ -915,8 +942,6 @@ def _sphere_kernel(p1, p2, radius, axis, sign):
     c3_ = j3 > j4
     r1 = _select(c1_, r1a, _select(c2_, r1a, _select(c3_, r1b, r1b)))
     r2 = _select(c1_, r2a, _select(c2_, r2b, _select(c3_, r2a, r2b)))
-    r11 = _select(c1_, r1b, _select(c2_, r1b, _select(c3_, r1a, r1a)))
-    r22 = _select(c1_, r2b, _select(c2_, r2a, _select(c3_, r2b, r2a)))
     code = ca.DM(_WRAPPED)
     far = ca.DM(0)
     if axis is not None:
@@ -1491,7 +1516,7 @@ def _point_positions(path: GeometryPath, frames, qof, ranges):
                         lo, hi = ranges[c]
                         x = ca.fmin(ca.fmax(x, float(lo)), float(hi))
                 else:
-                    x = 0.0 * qof(None)
+                    x = 0.0  # OpenSim evaluates the function at 0
                 comps.append(f(x))
             loc = ca.vertcat(*comps)
         else:
@@ -1539,8 +1564,6 @@ def path_length(path: GeometryPath, frames: Mapping[str, tuple], q: Expr,
     index = {n: i for i, n in enumerate(names)}
 
     def qof(name):
-        if name is None:
-            return q[0]
         if name not in index:
             raise ModelError(f"path {path.name} depends on coordinate {name!r}, which is "
                              "not among the coordinates", where=path.name,
@@ -1748,10 +1771,38 @@ def lengthening_speed(lengths: Expr, q: Expr, qdot: Expr) -> Expr:
     return ca.jtimes(lengths, q, qdot)
 
 
+def rigid_root_coordinates(skeleton, paths: Sequence[GeometryPath]) -> tuple[str, ...]:
+    """Coordinates that no path length depends on: those of the joint between ground and
+    the model's only root body, when no path point or wrap object is fixed in ground
+    and no coupler involves them (a rigid motion of the whole model leaves every length
+    unchanged).
+
+    Building the lengths from frames computed with these coordinates at 0 gives the same
+    values (to round-off), structurally zero moment arms for them, and smaller graphs
+    (Gait2392: 42.7k instead of 70.7k instructions for lengths and moment arms).
+
+    Parameters
+    ----------
+    skeleton : swimopt.multibody.Skeleton (anything with ``joints`` and ``couplers``)
+    paths : sequence of GeometryPath
+    """
+    roots = [j for j in skeleton.joints if j.parent == "ground"]
+    if len(roots) != 1:
+        return ()
+    if any("ground" in p.bodies for p in paths):
+        return ()
+    coords = tuple(roots[0].coordinates)
+    for c in getattr(skeleton, "couplers", ()):
+        if c.dependent in coords or any(i in coords for i in c.independent):
+            return ()
+    return coords
+
+
 def path_kinematics_function(paths: Sequence[GeometryPath], poses, coordinate_names,
                              *, coupling=None, n_independent: int | None = None,
-                             symbol=ca.SX, name: str = "path_kinematics",
-                             smooth: bool = False, **options) -> ca.Function:
+                             fixed_coordinates: Sequence[str] = (), symbol=ca.SX,
+                             name: str = "path_kinematics", smooth: bool = False,
+                             **options) -> ca.Function:
     """Named casadi Function ``name(q, qd) -> (lMT, r, lMT_dot)``.
 
     Parameters
@@ -1765,7 +1816,12 @@ def path_kinematics_function(paths: Sequence[GeometryPath], poses, coordinate_na
         ``coupling(q_ind) -> q_full`` for models with coordinate couplers; then the
         inputs q, qd are the independent coordinates (``n_independent`` of them) and the
         moment arms are ``-dl/dq_ind``, the coupler chain included.
+    fixed_coordinates : sequence of str
+        Coordinates set to 0 before ``poses`` (see :func:`rigid_root_coordinates`; only
+        valid for coordinates the lengths do not depend on).
     symbol : casadi.SX or casadi.MX
+    **options
+        Passed to :func:`path_length` (``coordinate_ranges``, ``smooth_width``, ...).
 
     Returns
     -------
@@ -1777,6 +1833,10 @@ def path_kinematics_function(paths: Sequence[GeometryPath], poses, coordinate_na
     q = symbol.sym("q", nq)
     qd = symbol.sym("qd", nq)
     qfull = q if coupling is None else coupling(q)
+    if fixed_coordinates:
+        fixed = set(fixed_coordinates)
+        qfull = ca.vertcat(*[0 if n in fixed else qfull[i]
+                             for i, n in enumerate(coordinate_names)])
     frames = poses(qfull)
     L = path_lengths(paths, frames, qfull, coordinate_names, smooth, **options)
     return ca.Function(name, [q, qd], [L, moment_arms(L, q), lengthening_speed(L, q, qd)],

@@ -366,6 +366,7 @@ def test_parse_geometry_path_points_wraps_and_round_trip():
         e = g.to_xml()
         again = P.parse_geometry_path(ET.fromstring(ET.tostring(e)), g.wrap_objects, name)
         assert ET.tostring(again.to_xml()) == ET.tostring(e)
+        assert again == g and hash(again) == hash(g)
         for o in g.wrap_objects.values():
             back = P.parse_wrap_object(ET.fromstring(ET.tostring(o.to_xml())), o.body, name)
             assert ET.tostring(back.to_xml()) == ET.tostring(o.to_xml())
@@ -536,15 +537,18 @@ def test_points_against_opensim(opensim, tmp_path):
     # q2 beyond its range (+-3 rad) in some states: MovingPathPoints clamp it
     Q = states(N_STATES, 11, q2=(-3.4, 3.4))
     rep, (L, R, Lo, fd, ma) = check_against_opensim(opensim, tmp_path, {}, cases_points(), Q)
-    for name, r in rep.items():
+    inside = np.abs(Q[:, 1]) <= 3.0
+    assert 0 < inside.sum() < len(Q)
+    for j, (name, r) in enumerate(rep.items()):
         assert r["length"] < 1e-12, (name, r)
         assert r["fd"] < 1e-6, (name, r)
-        if not name.startswith("moving"):
-            assert r["ma"] < 1e-9, (name, r)  # computeMomentArm = -dl/dq here
-    # MovingPathPoints: OpenSim's computeMomentArm is the generalized force per unit
-    # tension, which differs from -dl/dq (REFERENCE 7.1); report, do not compare
-    print("moving points, |computeMomentArm - (-dl/dq)| max:",
-          {n: f"{r['ma']:.2e}" for n, r in rep.items() if n.startswith("moving")})
+        # computeMomentArm = -dl/dq, except for MovingPathPoints whose coordinate is
+        # clamped to its range (OpenSim's MomentArmSolver ignores the clamp)
+        e = np.abs(R[:, j] - ma[:, j])
+        assert (e[inside] if name.startswith("moving") else e).max() < 1e-9, (name, r)
+    print("MovingPathPoints with clamped coordinate: |computeMomentArm - (-dl/dq)| max",
+          {n: f"{np.abs(R[~inside, j] - ma[~inside, j]).max():.2e}"
+           for j, n in enumerate(rep) if n.startswith("moving")})
 
 
 def _assert_wrap_report(rep, length_tol, fd_tol, min_wrapped=0.1):
@@ -652,7 +656,7 @@ def shared_model_check(opensim, tmp_path, file, n_states, seed, h=1e-6):
             if cn in c.independent:
                 coupled[:, k] |= J[:, dep] > 0
     use_fd = wrapped[:, None] | coupled
-    errs_l, errs_r, err_ma, err_fd = [], [], 0.0, 0.0
+    errs_l, err_ma, err_fd = [], 0.0, 0.0
     for s in range(n):
         l, r = f(Qi[s])
         l, r = np.array(l).ravel(), np.array(r)
@@ -661,7 +665,6 @@ def shared_model_check(opensim, tmp_path, file, n_states, seed, h=1e-6):
         e_fd = np.where(use_fd, np.abs(r - fd[s]), 0.0)
         err_ma = max(err_ma, e_ma.max())
         err_fd = max(err_fd, e_fd.max())
-        errs_l.append(np.abs(l - Lo[s]))
     el = np.max(errs_l, axis=0)
     return dict(length_nowrap=el[~wrapped].max(),
                 length_wrap=el[wrapped].max() if wrapped.any() else 0.0,
@@ -725,6 +728,7 @@ def test_round_trip_write_osim_keeps_paths(opensim, tmp_path):
     assert np.abs(new - ref).max() < 1e-9
     for a, b in zip(m.muscle_records, m2.muscle_records):
         assert ET.tostring(a.path.to_xml()) == ET.tostring(b.path.to_xml())
+        assert a.path == b.path
 
 
 @pytest.mark.opensim
@@ -748,10 +752,11 @@ def test_lengthening_speed_against_opensim(opensim, tmp_path):
     fd = (out["lengths"][n:2 * n] - out["lengths"][2 * n:]) / (2 * h)
     mine = np.array([np.array(f(q=q, qd=qd)["lMT_dot"]).ravel() for q, qd in zip(Q, Qd)])
     wrapped = np.array([bool(g.wraps) for g in gp.values()])
-    assert np.abs(mine - out["speeds"])[:, ~wrapped].max() < 1e-12
+    speeds = out["speeds"][:n]
+    assert np.abs(mine - speeds)[:, ~wrapped].max() < 1e-12
     assert np.abs(mine - fd)[:, wrapped].max() < 1e-6
     sph = np.array([n_.startswith("sph") for n_ in gp])
-    assert np.abs(mine - out["speeds"])[:, sph].max() < 1e-12
+    assert np.abs(mine - speeds)[:, sph].max() < 1e-12
 
 
 def test_smooth_mode_with_wraps_equals_exact_away_from_switches():
@@ -766,3 +771,29 @@ def test_smooth_mode_with_wraps_equals_exact_away_from_switches():
     assert len(far) > 10
     for qq in far:
         assert abs(float(smooth(qq) - exact(qq))) < 1e-7
+
+
+def test_rigid_root_coordinates_leave_lengths_unchanged(shared):
+    from swimopt.model import load_model
+
+    m = load_model(shared / GAIT / "subject01.osim")
+    skel = m.skeleton
+    paths = [r.path for r in m.muscle_records]
+    root = P.rigid_root_coordinates(skel, paths)
+    assert root == ("pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx",
+                    "pelvis_ty", "pelvis_tz")
+    poses = lambda q: frame_transforms(skel, q)  # noqa: E731
+    names = skel.coordinate_names
+    f = P.path_kinematics_function(paths, poses, names)
+    g = P.path_kinematics_function(paths, poses, names, fixed_coordinates=root)
+    assert g.n_instructions() < 0.7 * f.n_instructions()
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        q, qd = rng.uniform(-1, 1, len(names)), rng.normal(size=len(names))
+        a, b = f(q=q, qd=qd), g(q=q, qd=qd)
+        for k in ("lMT", "r", "lMT_dot"):
+            np.testing.assert_allclose(np.array(a[k]), np.array(b[k]), atol=1e-13, rtol=0)
+    # a path fixed in ground, or several trees, or couplers on the root: none
+    small = read_model(model_xml({}, cases_points()))
+    assert P.rigid_root_coordinates(skeleton(), list(small.values())) == ()
+    assert P.rigid_root_coordinates(skeleton(), [small["moving"]]) == ("q1",)
