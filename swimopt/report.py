@@ -351,9 +351,101 @@ def _comparison(cases, figs: Figures) -> str:
     return "\n".join(parts)
 
 
+# -- animated stick figure ----------------------------------------------------------------
+
+# Point pairs drawn as bones when both points are present in the ``stick_figure`` series.
+STICK_BONES = (
+    ("head", "neck"), ("neck", "thorax"), ("thorax", "lumbar"), ("lumbar", "pelvis"),
+    ("pelvis", "hip_r"), ("pelvis", "hip_l"), ("hip_r", "knee_r"), ("hip_l", "knee_l"),
+    ("knee_r", "ankle_r"), ("knee_l", "ankle_l"), ("ankle_r", "toe_r"), ("ankle_l", "toe_l"),
+    ("ankle_r", "heel_r"), ("ankle_l", "heel_l"), ("heel_r", "toe_r"), ("heel_l", "toe_l"),
+    ("neck", "shoulder_r"), ("neck", "shoulder_l"), ("shoulder_r", "elbow_r"),
+    ("shoulder_l", "elbow_l"), ("elbow_r", "wrist_r"), ("elbow_l", "wrist_l"),
+    ("wrist_r", "finger_r"), ("wrist_l", "finger_l"),
+)
+
+_ANIM_JS = """
+(function(){
+  var d = JSON.parse(document.getElementById('%(id)s-data').textContent);
+  var svg = document.getElementById('%(id)s');
+  var NS = 'http://www.w3.org/2000/svg';
+  function mk(tag, attrs){ var e = document.createElementNS(NS, tag);
+    for (var k in attrs) { e.setAttribute(k, attrs[k]); } svg.appendChild(e); return e; }
+  var bones = d.bones.map(function(){ return mk('line', {stroke:'#234', 'stroke-width':0.012,
+    'stroke-linecap':'round'}); });
+  var arrows = d.arrows.map(function(){ return mk('line', {stroke:'#c33',
+    'stroke-width':0.008}); });
+  var label = mk('text', {x: d.box[0] + 0.02, y: d.box[1] + 0.08, 'font-size': 0.06});
+  var frame = 0, last = 0;
+  function draw(ts){
+    if (ts - last > 1000 * d.dt) { last = ts; frame = (frame + 1) %% d.n;
+      var P = d.points[frame];
+      d.bones.forEach(function(b, i){ var a = P[b[0]], c = P[b[1]];
+        bones[i].setAttribute('x1', a[0]); bones[i].setAttribute('y1', -a[1]);
+        bones[i].setAttribute('x2', c[0]); bones[i].setAttribute('y2', -c[1]); });
+      d.arrows.forEach(function(a, i){ var v = a.values[frame];
+        arrows[i].setAttribute('x1', v[0]); arrows[i].setAttribute('y1', -v[1]);
+        arrows[i].setAttribute('x2', v[0] + d.scale * v[2]);
+        arrows[i].setAttribute('y2', -(v[1] + d.scale * v[3])); });
+      label.textContent = 't = ' + d.t[frame].toFixed(2) + ' s';
+    }
+    window.requestAnimationFrame(draw);
+  }
+  window.requestAnimationFrame(draw);
+})();
+"""
+
+
+def section_animation(results: Sequence[Result], figs: Figures) -> str | None:
+    r = next((r for r in results if "stick_figure" in r.series and r.time.size), None)
+    if r is None:
+        return None
+    s = r.series["stick_figure"]
+    names = sorted({lab.rsplit("_", 1)[0] for lab in s.labels})
+    # Side view: x forward, y up, each frame moved with the pelvis so the figure stays put.
+    pts = {n: np.stack([s.column(f"{n}_x"), s.column(f"{n}_y")], axis=1) for n in names
+           if f"{n}_x" in s.labels and f"{n}_y" in s.labels}
+    ref = pts.get("pelvis", next(iter(pts.values())))
+    rel = {n: v - np.c_[ref[:, 0], np.zeros(len(ref))] for n, v in pts.items()}
+    bones = [(a, b) for a, b in STICK_BONES if a in rel and b in rel]
+    arrows = []
+    if "fluid_arrows" in r.series:
+        fa = r.series["fluid_arrows"]
+        segs = sorted({lab.rsplit("_", 1)[0] for lab in fa.labels})
+        for seg in segs:
+            cols = [f"{seg}_{c}" for c in ("px", "py", "fx", "fy")]
+            if all(c in fa.labels for c in cols):
+                v = np.stack([fa.column(c) for c in cols], axis=1)
+                v[:, 0] -= ref[:, 0]
+                arrows.append({"segment": seg, "values": np.round(v, 4).tolist()})
+    allxy = np.concatenate(list(rel.values()))
+    lo, hi = allxy.min(axis=0) - 0.15, allxy.max(axis=0) + 0.15
+    fmax = max((np.abs(np.array(a["values"])[:, 2:]).max() for a in arrows), default=1.0)
+    data = {"n": int(r.time.size), "t": np.round(r.time, 4).tolist(),
+            "dt": float(np.median(np.diff(r.time))) if r.time.size > 1 else 0.05,
+            "points": [{n: np.round(v[i], 4).tolist() for n, v in rel.items()}
+                       for i in range(r.time.size)],
+            "bones": bones, "arrows": arrows, "scale": 0.3 / max(fmax, 1e-9),
+            "box": [float(lo[0]), float(-hi[1])]}
+    sid = "stick-figure"
+    w, h = float(hi[0] - lo[0]), float(hi[1] - lo[1])
+    svg = (f'<svg id="{sid}" viewBox="{lo[0]:.3f} {-hi[1]:.3f} {w:.3f} {h:.3f}" '
+           f'width="100%" style="max-height:420px;background:#eef6fb" '
+           f'xmlns="http://www.w3.org/2000/svg">'
+           f'<line x1="{lo[0]:.3f}" y1="0" x2="{hi[0]:.3f}" y2="0" stroke="#39c" '
+           'stroke-width="0.005" stroke-dasharray="0.03,0.02"/></svg>')
+    payload = json.dumps(data).replace("</", "<\\/")
+    return ("<h2>Animated swimmer</h2><p>Side view moving with the pelvis (x forward, "
+            "y up; dashed line: water surface), fluid forces per segment as red arrows "
+            f"(scale {data['scale']:.3g} m/N).</p>" + svg +
+            f'<script type="application/json" id="{sid}-data">{payload}</script>'
+            f"<script>{_ANIM_JS % {'id': sid}}</script>")
+
+
 SECTIONS: list[Callable[[Sequence[Result], Figures], str | None]] = [
     section_glide,
     section_activations,
+    section_animation,
     section_scalars,
     section_provenance,
 ]
