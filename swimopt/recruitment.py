@@ -32,7 +32,7 @@ from .errors import ConfigError, DataError
 from .nlp import NLP, Block, solve
 
 __all__ = ["Criterion", "parse_criterion", "RecruitmentFrames", "RecruitmentSolution",
-           "solve_recruitment"]
+           "solve_recruitment", "squared_dual_newton", "finish_solution"]
 
 
 @dataclass(frozen=True)
@@ -158,75 +158,89 @@ def solve_recruitment(frames: RecruitmentFrames, criterion: Criterion, *,
         if criterion.kind != "power" or criterion.p != 2:
             raise ConfigError("the dual Newton method solves the squared criterion only",
                               where="method", hint="use method='ipopt'")
-        x, status, iters = _dual_newton(frames, tol)
+        x, conv, iters = squared_dual_newton(frames, tol)
+        status = tuple("converged" if c else "not converged (infeasible?)" for c in conv)
         stats = {"newton_iterations": iters}
     elif method == "ipopt":
         x, status, stats = _ipopt_batched(frames, criterion, tol, ipopt_options or {})
     else:
         raise ConfigError(f"unknown method {method!r}", where="method",
                           expected="auto, dual-newton or ipopt")
-    return _finish(frames, criterion, x, status, method, stats)
+    return finish_solution(frames, criterion, x, status, method, stats)
 
 
 # -- dual Newton for the squared criterion -------------------------------------------
 
-def _primal(s, w, lb, ub):
-    """argmin_x w x² − s x clipped to [lb, ub], and dx/ds (0 where a bound is active)."""
-    x = s / (2 * w)
-    inside = (x > lb) & (x < ub)
-    return np.clip(x, lb, ub), np.where(inside, 1 / (2 * w), 0.0)
+def squared_dual_newton(fr: RecruitmentFrames, tol: float = 1e-10, max_iter: int = 60):
+    """min sum w x² s.t. A x = b, lb <= x <= ub, every frame, by a batched dual Newton.
 
+    x(λ) = clip(Aᵀλ / 2w, lb, ub); Newton on A x(λ) = b with a monotone line search on
+    the concave dual, the Newton matrix regularised by 1e-10 of its mean diagonal,
+    started from the bound-free minimum-norm solution; organised for speed: batched matrix
+    products instead of einsum, only unconverged frames carried, and a line search
+    that tries the full step and evaluates 40 halvings at once only for the frames that
+    refuse it (a singular Newton matrix, few free actuators, needs tiny steps). A frame
+    that has not converged after ``max_iter`` iterations is infeasible (its dual is
+    unbounded); its controls are x(λ) at the last iterate: every actuator that helps
+    pushed to its bound, the "too weak" picture.
 
-def _dual_value(lam, A, b, w, lb, ub):
-    s = np.einsum("nkj,nk->nj", A, lam)
-    x, _ = _primal(s, w, lb, ub)
-    phi = np.sum(w * x ** 2, axis=1)
-    return phi - np.einsum("nk,nk->n", lam, np.einsum("nkj,nj->nk", A, x) - b), x
-
-
-def _dual_newton(fr: RecruitmentFrames, tol: float, max_iter: int = 100):
+    Returns
+    -------
+    x : (n, nx); converged : (n,) bool; iterations : int
+    """
     A, b, w, lb, ub = fr.A, fr.b, fr.weights, fr.lb, fr.ub
-    n, k, _ = A.shape
-    # Start from the bound-free minimum-norm solution (exact for p = 2 when no bound is
-    # active), and regularise with the bound-free curvature so that frames with many
-    # actuators at their bounds keep a well-posed Newton system.
-    d_full = np.broadcast_to(1 / (2 * w), (n, A.shape[2]))
-    H_full = np.einsum("nkj,nj,nlj->nkl", A, d_full, A)
-    mu = 1e-10 * np.trace(H_full, axis1=1, axis2=2) / k
-    lam = np.linalg.solve(H_full + mu[:, None, None] * np.eye(k), b[..., None])[..., 0]
-    dual, x = _dual_value(lam, A, b, w, lb, ub)
-    active = np.ones(n, bool)
+    n, k, nx = A.shape
+    d = 1.0 / (2.0 * w)
+    At = A.transpose(0, 2, 1)
+    Hf = (A * d) @ At
+    mu = 1e-10 * np.trace(Hf, axis1=1, axis2=2) / k + 1e-300
+    eye = np.eye(k)
+    lam = np.linalg.solve(Hf + mu[:, None, None] * eye, b[..., None])[..., 0]
+    x = np.zeros((n, nx))
+    done = np.zeros(n, bool)
+    halvings = 0.5 ** np.arange(1, 41)
+
+    def dual(rows, trial):
+        """Dual value at trial multipliers (len(rows), T, k) -> (len(rows), T), and the
+        primal point and residual there."""
+        xt = np.clip((trial @ A[rows]) * d, lb[rows][:, None, :], ub[rows][:, None, :])
+        rt = b[rows][:, None, :] - xt @ At[rows]
+        return (xt * xt) @ w + np.sum(trial * rt, axis=-1), xt, rt
+
+    act = np.arange(n)
+    phi, xa, r = (v[:, 0] for v in dual(act, lam[:, None, :]))
     it = 0
     for it in range(1, max_iter + 1):
-        s = np.einsum("nkj,nk->nj", A, lam)
-        x, d = _primal(s, w, lb, ub)
-        r = b - np.einsum("nkj,nj->nk", A, x)          # dual gradient
-        done = np.max(np.abs(r), axis=1) <= tol
-        active = ~done
-        if not active.any():
+        x[act] = xa
+        conv = np.max(np.abs(r), axis=1) <= tol
+        done[act[conv]] = True
+        keep = ~conv
+        act, phi, r = act[keep], phi[keep], r[keep]
+        if not act.size:
             break
-        H = np.einsum("nkj,nj,nlj->nkl", A, d, A)        # −dual Hessian = A D Aᵀ
-        H = H + mu[:, None, None] * np.eye(k)
-        step = np.linalg.solve(H[active], r[active][..., None])[..., 0]
-        # Backtracking on the concave dual (maximise), frame by frame.
-        t = np.ones(active.sum())
-        base = dual[active]
-        lam_a = lam[active]
-        for _ in range(40):
-            trial, _ = _dual_value(lam_a + t[:, None] * step, A[active], b[active], w,
-                                   lb[active], ub[active])
-            ok = trial >= base - 1e-14 * np.abs(base)
-            if ok.all():
-                break
-            t = np.where(ok, t, 0.5 * t)
-        lam[active] = lam_a + t[:, None] * step
-        dual, x = _dual_value(lam, A, b, w, lb, ub)
-    s = np.einsum("nkj,nk->nj", A, lam)
-    x, _ = _primal(s, w, lb, ub)
-    res = np.max(np.abs(b - np.einsum("nkj,nj->nk", A, x)), axis=1)
-    status = tuple("converged" if r_ <= max(tol, 1e-9) else "not converged (infeasible?)"
-                   for r_ in res)
-    return x, status, it
+        la = lam[act]
+        s = (la[:, None, :] @ A[act])[:, 0] * d
+        inside = (s > lb[act]) & (s < ub[act])
+        H = (A[act] * (d * inside)[:, None, :]) @ At[act] + mu[act, None, None] * eye
+        step = np.linalg.solve(H, r[..., None])[..., 0]
+        new = la + step
+        p1, x1, r1 = (v[:, 0] for v in dual(act, new[:, None, :]))
+        refused = np.flatnonzero(~(p1 >= phi - 1e-14 * np.abs(phi)))
+        if refused.size:
+            trial = la[refused, None, :] + halvings[None, :, None] * step[refused, None, :]
+            pt, xt, rt = dual(act[refused], trial)
+            ok = pt >= phi[refused, None] - 1e-14 * np.abs(phi[refused, None])
+            first = np.where(ok.any(axis=1), ok.argmax(axis=1), halvings.size - 1)
+            pick = np.arange(refused.size)
+            new[refused] = trial[pick, first]
+            p1[refused], x1[refused], r1[refused] = (pt[pick, first], xt[pick, first],
+                                                     rt[pick, first])
+        lam[act] = new
+        phi, xa, r = p1, x1, r1
+    else:
+        x[act] = xa
+    return x, done, it
+
 
 
 # -- Ipopt on one batched NLP --------------------------------------------------------
@@ -333,7 +347,8 @@ def _ipopt_batched(fr: RecruitmentFrames, crit: Criterion, tol: float, options: 
                         "wall_time_s": sol.wall_time_s, "worst": list(sol.worst)}
 
 
-def _finish(fr, crit, x, status, method, stats) -> RecruitmentSolution:
+def finish_solution(fr, crit, x, status, method, stats) -> RecruitmentSolution:
+    """Per-frame diagnostics (residual, envelope, objective, saturation) of controls x."""
     m = fr.n_muscles
     res = np.max(np.abs(np.einsum("nkj,nj->nk", fr.A, x) - fr.b), axis=1)
     beta = np.max(x[:, :m], axis=1) if m else np.zeros(len(fr.time))

@@ -3,6 +3,17 @@
 ``swimopt swum drag [--body PATH] --speeds 1.0,1.5,2.0 [--depth M] [--json]``: passive drag
 of the body gliding in the streamlined posture (arms overhead, legs extended) along its
 long axis, fully submerged with the body axis at ``--depth`` below the surface.
+
+``swimopt swum simulate PROJECT_DIR [--cycles N] [--steps N] [--method rk4|dop853]
+[--osim] --out DIR [--json]``: forward swimming simulation of a Swumsuit project
+(body_geometry.dat, joint_motion.dat, analysis_settings.dat; :mod:`swimopt.swimming`);
+``swimopt swum simulate --model M --motion K.mot [--body B] [--initial-speed V] ...``: the
+same for a swimopt model (the base rows of its inverse dynamics). DIR receives
+``solution.h5`` (a ``forward_simulation`` result), ``motion.mot`` (all coordinates: base
+translation and yaw/pitch/roll, and every rotation track, degrees) and
+``fluid_forces.sto`` (per-segment fluid force, root point and moment about the root,
+ground frame). The JSON has mean_speed_m_s, propulsive_efficiency (net joint power),
+propulsive_efficiency_positive, cycle_speeds_m_s and wall_time_s.
 """
 from __future__ import annotations
 
@@ -33,6 +44,36 @@ def register(subparsers) -> None:
     d.add_argument("--divl", metavar="N", default="10", help="slices per segment (default 10)")
     d.add_argument("--json", action="store_true", help="print one JSON object")
     d.set_defaults(func=_drag)
+    s = sub.add_parser(
+        "simulate", help="forward swimming simulation (Swumsuit project or model + motion)",
+        description="Integrate the 6 base degrees of freedom under SWUM fluid forces, "
+        "gravity and buoyancy for a prescribed periodic joint motion; report per-cycle "
+        "speed, attitude, thrust, power and propulsive efficiency. Input: a Swumsuit "
+        "project folder, or a swimopt model (--model) with one cycle of motion (--motion).")
+    s.add_argument("project", metavar="PROJECT_DIR", nargs="?", default=None,
+                   help="folder with body_geometry.dat, joint_motion.dat, analysis_settings.dat")
+    s.add_argument("--model", metavar="M", default=None,
+                   help="swimopt model: a swimmer bundle (with swum.toml) or an .osim whose "
+                   "bodies are the 21 SWUM segments (with --body)")
+    s.add_argument("--motion", metavar="K.mot", default=None,
+                   help="one cycle of the model's coordinates, last row = first row")
+    s.add_argument("--body", metavar="PATH", default=None,
+                   help="SWUM body (.toml or body_geometry.dat) for an .osim without swum.toml")
+    s.add_argument("--cycles", metavar="N", default=None,
+                   help="cycles to simulate (default: cycle_num of the settings; 5 for --model)")
+    s.add_argument("--steps", metavar="N", default=None,
+                   help="RK4 steps per cycle (default: time_step of the settings; 72)")
+    s.add_argument("--method", choices=("rk4", "dop853"), default="rk4",
+                   help="fixed-step RK4 (Swumsuit-compatible, default) or scipy DOP853 "
+                   "(Swumsuit projects only)")
+    s.add_argument("--initial-speed", metavar="V", default="0",
+                   help="--model only: initial forward speed of the base in m/s (default 0)")
+    s.add_argument("--osim", action="store_true",
+                   help="Swumsuit projects: also write DIR/opensim/ (model.osim, "
+                   "coordinates.mot, fluid_loads.xml + .mot) for OpenSim inverse dynamics")
+    s.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.set_defaults(func=_simulate)
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
 
 
@@ -92,3 +133,134 @@ def _drag(args: argparse.Namespace) -> int:
     for v, D in zip(res["speeds_m_s"], res["drag_N"]):
         print(f"{v:12.3f} {D:10.3f}")
     return 0
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    t0 = time.perf_counter()
+    if (args.project is None) == (args.model is None):
+        raise ConfigError("give either PROJECT_DIR or --model (with --motion)",
+                          where="swimopt swum simulate", expected="exactly one input")
+    if args.model is not None and args.motion is None:
+        raise ConfigError("--model needs --motion K.mot", where="--motion")
+    cycles = _positive(args.cycles, "--cycles", int) if args.cycles is not None else None
+    steps = _positive(args.steps, "--steps", int) if args.steps is not None else None
+    out = Path(args.out)
+    if args.model is not None:
+        doc = _simulate_model(args, cycles or 5, steps or 72, out)
+    else:
+        doc = _simulate_project(args, cycles, steps, out)
+    doc["wall_time_s"] = time.perf_counter() - t0
+    doc["out"] = str(out)
+    if args.json:
+        print(json.dumps(doc, default=float))
+        return 0
+    print(doc.pop("_text"))
+    print(f"wrote {', '.join(doc['files'])} in {doc['wall_time_s']:.2f} s")
+    return 0
+
+
+def _table_text(cycles, attitude=True) -> str:
+    head = (f"{'cycle':>5s} {'speed':>7s} {'thrust':>7s} {'power':>7s} {'eta':>6s} "
+            f"{'eta+':>6s}")
+    if attitude:
+        head += f" {'fluct':>6s} {'roll':>6s} {'pitch':>6s} {'yaw':>6s}"
+    rows = [head]
+    for c in cycles:
+        r = (f"{c['cycle']:5d} {c['mean_speed_m_s']:7.4f} {c['thrust_N']:7.2f} "
+             f"{c['power_W']:7.1f} {c['efficiency']:6.3f} {c['efficiency_positive']:6.3f}")
+        if attitude:
+            r += (f" {c['speed_fluctuation']:6.3f} {math.degrees(c['roll_amplitude_rad']):6.1f}"
+                  f" {math.degrees(c['pitch_amplitude_rad']):6.1f}"
+                  f" {math.degrees(c['yaw_amplitude_rad']):6.1f}")
+        rows.append(r)
+    rows.append("speed m/s (CoM, per cycle), thrust N, joint power W"
+                + (", fluctuation (max-min)/mean, attitude amplitudes deg" if attitude else ""))
+    return "\n".join(rows)
+
+
+def _simulate_project(args, cycles, steps, out) -> dict:
+    from ..storage import write_storage
+    from ..swimming import (export_opensim, fluid_force_table, inputs_from_project,
+                            motion_table, simulate, to_result)
+    from ..swumsuit import read_project
+
+    project = read_project(args.project)
+    inp = inputs_from_project(project, cycles=cycles, steps_per_cycle=steps)
+    sim = simulate(inp, method=args.method)
+    out.mkdir(parents=True, exist_ok=True)
+    res = to_result(sim, command="swimopt swum simulate " + str(args.project))
+    files = [out / "solution.h5", out / "motion.mot", out / "fluid_forces.sto"]
+    res.save(files[0])
+    write_storage(files[1], motion_table(sim))
+    write_storage(files[2], fluid_force_table(sim))
+    if args.osim:
+        files += list(export_opensim(sim, project, out / "opensim").values())
+    last = sim.cycles[-1]
+    text = (f"project {project.path}: {project.body.name}, {len(project.motion.tracks)} "
+            f"rotation tracks x {project.motion.n_frames} frames, cycle {inp.period:.4f} s; "
+            f"{sim.stats['method']}, {sim.stats['steps_per_cycle']} steps/cycle; heading "
+            f"{math.degrees(sim.stats['heading_rad']):.1f} deg\n" + _table_text(sim.cycles))
+    return {"mean_speed_m_s": last["mean_speed_m_s"],
+            "propulsive_efficiency": last["efficiency"],
+            "propulsive_efficiency_positive": last["efficiency_positive"],
+            "cycle_speeds_m_s": [c["mean_speed_m_s"] for c in sim.cycles],
+            "cycles": sim.cycles, "heading_rad": sim.stats["heading_rad"],
+            "method": sim.stats["method"], "steps_per_cycle": sim.stats["steps_per_cycle"],
+            "files": [str(f) for f in files], "_text": text}
+
+
+def _simulate_model(args, cycles, steps, out) -> dict:
+    from pathlib import Path
+
+    import numpy as np
+
+    from ..body import load_body
+    from ..model import load_model
+    from ..storage import Table, write_storage
+    from ..swimming import (MultibodySwimmer, _fluid_table, model_base_coordinates,
+                            model_result, motion_from_file, segment_attachment,
+                            simulate_multibody)
+
+    if args.method != "rk4":
+        raise ConfigError("--method dop853 is for Swumsuit projects", where="--method")
+    v0 = float(args.initial_speed)
+    model = load_model(args.model)
+    skel = model.skeleton
+    swum = getattr(model, "swum", None)
+    if swum is None:
+        if args.body is None:
+            raise ConfigError("the model has no SWUM cones (swum.toml)", where="--body",
+                              hint="give --body with the SWUM body of a model whose bodies "
+                              "are the 21 segments (e.g. the one written by --osim)")
+        swum = segment_attachment(load_body(args.body), skel)
+    base = model_base_coordinates(skel)
+    motion, period, q0 = motion_from_file(skel, args.motion, base)
+    mbs = MultibodySwimmer(skel, swum, base=base)
+    bi = mbs.base_index
+    qd0 = np.zeros(6)
+    j = next(j for j in skel.joints if j.parent == "ground")
+    for ax in j.transform[3:]:
+        if ax.coordinates and np.allclose(np.asarray(ax.axis, float) /
+                                          np.linalg.norm(ax.axis), [1, 0, 0]):
+            qd0[base.index(ax.coordinates[0])] = v0
+    r = simulate_multibody(mbs, motion, period, cycles, steps, q0[bi], qd0)
+    out.mkdir(parents=True, exist_ok=True)
+    files = [out / "solution.h5", out / "motion.mot", out / "fluid_forces.sto"]
+    model_result(skel, r, Path(args.model).stem, "swimopt swum simulate --model").save(files[0])
+    rot = np.array([c.motion_type == "rotational" for c in skel.coordinates])
+    write_storage(files[1], Table(r["time"], skel.coordinate_names,
+                                  np.where(rot, np.degrees(r["q"]), r["q"]), in_degrees=True,
+                                  name="motion"))
+    write_storage(files[2], _fluid_table(r["time"], r["F"], r["p"], r["M"], "fluid_forces"))
+    last = r["cycles"][-1]
+    text = (f"model {args.model} with motion {args.motion}: period {period:.4f} s, "
+            f"{steps} RK4 steps/cycle\n" + _table_text(r["cycles"], attitude=False))
+    return {"mean_speed_m_s": last["mean_speed_m_s"],
+            "propulsive_efficiency": last["efficiency"],
+            "propulsive_efficiency_positive": last["efficiency_positive"],
+            "cycle_speeds_m_s": [c["mean_speed_m_s"] for c in r["cycles"]],
+            "cycles": r["cycles"], "method": "rk4", "steps_per_cycle": steps,
+            "files": [str(f) for f in files], "_text": text}
