@@ -101,6 +101,10 @@ class ModelFunctions:
     (q, qd) -> dq/dt (differs from qd only for ball and free joints).
     Muscles (need :mod:`swimopt.paths`): ``muscle_tendon_lengths`` q -> l (n_muscles);
     ``moment_arms`` q -> r (n_muscles x n); ``lengthening_speeds`` (q, qd) -> ldot.
+    Passive elements: ``passive_forces`` (q, qd) -> tau (n), the generalized forces
+    applied by every element of ``Model.passive_elements`` (see :mod:`swimopt.passive`;
+    zero when there are none), so that the joints must supply
+    ``inverse_dynamics(q, qd, qdd, w) - passive_forces(q, qd)``.
     """
 
     def __init__(self, model: "Model"):
@@ -150,6 +154,12 @@ class ModelFunctions:
     @cached_property
     def coordinate_rates(self):
         return mb.coordinate_rates_function(self._skel)
+
+    @cached_property
+    def passive_forces(self):
+        from .passive import generalized_forces_function
+        return generalized_forces_function(self._skel, self._model.passive_elements,
+                                           "passive_forces")
 
     @cached_property
     def _muscle_expressions(self):
@@ -269,6 +279,10 @@ class Model:
         Names in the file's order (``coordinates`` are all generalized coordinates,
         independent and dependent; ``bodies`` exclude ground).
     independent_coordinates : list of str
+    passive_elements : list
+        Passive force elements (:mod:`swimopt.passive` records: the file's
+        CoordinateLimitForce, ExpressionBasedCoordinateForce and Ligament, plus those
+        added by :meth:`add_passive`).
     ignored : list of (element path, class)
         Elements of the source file(s) that swimopt does not model.
     functions : ModelFunctions
@@ -281,6 +295,7 @@ class Model:
         self.skeleton = osim.skeleton
         self.muscle_records = list(osim.muscles)
         self.actuators = list(osim.actuators)
+        self.passive_elements = list(getattr(osim, "passive", ()))
         self.ignored = list(osim.ignored)
         self.source = osim.source
         self.coordinates = self.skeleton.coordinate_names
@@ -317,12 +332,43 @@ class Model:
         self.actuators.extend(acts)
         self.ignored.extend(ign)
 
+    def add_passive(self, elements) -> None:
+        """Append passive elements (e.g. :func:`swimopt.passive.default_passive_moments`
+        or ``swimopt.swimwear.suit_elements``); ``functions.passive_forces`` is rebuilt.
+        Only the OpenSim classes are written by :meth:`write_osim`."""
+        self.passive_elements.extend(elements)
+        self.functions.__dict__.pop("passive_forces", None)
+        cache = self.functions.__dict__.get("_compiled", {})
+        for key in [k for k in cache if k[0] == "passive_forces"]:
+            del cache[key]
+
+    def passive_forces(self, q, qd, reduced: bool = False) -> np.ndarray:
+        """(n_coordinates,) generalized forces applied by the passive elements, N m or N
+        (batch: (N, n)); zero when the model has none. ``reduced=True``: ``J^T tau``
+        over ``independent_coordinates``, as :meth:`inverse_dynamics`. The joints must
+        supply ``inverse_dynamics(q, qd, qdd, loads) - passive_forces(q, qd)`` (same
+        ``reduced`` flag on both)."""
+        (Q, U, _), batch = self.complete(q, qd)
+        N = Q.shape[0]
+        F = self.functions.passive_forces
+        out = np.array(F.map(N)(Q.T, U.T)).T
+        if reduced:
+            if len(self._dep):
+                J = self.functions.coupling.map(N)(Q[:, self._ind].T, 0 * U[:, self._ind].T,
+                                                   0 * U[:, self._ind].T)[3]
+                J = np.array(J).reshape(len(self.coordinates), N, -1).transpose(1, 0, 2)
+                out = np.einsum("nij,ni->nj", J, out)
+            else:
+                out = out[:, self._ind]
+        return self._ret(out, batch)
+
     def write_osim(self, path) -> None:
         """Write the model as an OpenSim 4.x .osim file (see :func:`osim.write_osim`)."""
         write_osim(OsimModel(self.name, self.skeleton, tuple(self.muscle_records),
                              tuple(self.actuators), self.osim.wrap_objects,
                              tuple(self.ignored), self.osim.display, self.osim.metadata,
-                             self.source, tuple(self.osim.unmodelled)),
+                             self.source, tuple(self.osim.unmodelled),
+                             tuple(self.passive_elements)),
                    path)
 
     # ------------------------------------------------------------- state handling

@@ -9,7 +9,8 @@ ForceSet file (such as ``gait2392_SO_Residual_Actuators.xml``, Version 20302, wh
 ``<defaults>`` block supplies the properties an object leaves out).
 
 Nothing is dropped silently: every element that is not modelled (force elements other
-than muscles and the three actuator kinds, constraints other than enforced
+than muscles, the three actuator kinds and the passive CoordinateLimitForce,
+ExpressionBasedCoordinateForce and Ligament (``OsimModel.passive``), constraints other than enforced
 CoordinateCouplerConstraints, controllers, probes, contact geometry, components) is
 listed in ``OsimModel.ignored`` as ``(element path, class)``.
 """
@@ -23,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import passive as _passive
 from .actuators import CoordinateActuator, Muscle, PointActuator, TorqueActuator
 from .errors import FileFormatError, ModelError
 from .functions import Constant, LinearFunction, parse_function
@@ -60,7 +62,9 @@ class OsimModel:
     """Everything read from an .osim file.
 
     ``wrap_objects``: body name -> tuple of wrap objects (``swimopt.paths`` objects, or
-    raw XML elements when that module is unavailable). ``ignored``: (element path,
+    raw XML elements when that module is unavailable). ``passive``: the
+    CoordinateLimitForce, ExpressionBasedCoordinateForce and Ligament records
+    (:mod:`swimopt.passive`), in file order. ``ignored``: (element path,
     class) of every element not modelled. ``display``: body name -> raw XML elements
     (attached geometry) kept only to write the model back. ``metadata``: credits,
     publications, length_units, force_units. ``unmodelled``: (set tag, raw XML
@@ -77,6 +81,7 @@ class OsimModel:
     metadata: dict = field(default_factory=dict, repr=False)
     source: str = ""
     unmodelled: tuple = field(default=(), repr=False)
+    passive: tuple = ()
 
 
 # ------------------------------------------------------------------------ XML helpers
@@ -350,8 +355,13 @@ def read_osim(path) -> OsimModel:
                     tuple(couplers), gravity)
     # ---- wrap objects and forces
     wrap_objects, wrap_by_name = _read_wraps(wrap_raw, src)
-    muscles, actuators = [], []
+    muscles, actuators, passive = [], [], []
     for f in _objects(m, "ForceSet"):
+        rec = _passive.parse_passive_force(f, wrap_by_name, f"{src}:ForceSet/"
+                                           f"{f.get('name')}")
+        if rec is not None:
+            passive.append(rec)
+            continue
         rec = _read_force(f, src, wrap_by_name, {})
         if rec is None:
             ignored.append((f"ForceSet/{f.get('name')}", f.tag))
@@ -370,10 +380,16 @@ def read_osim(path) -> OsimModel:
             ignored.append((f"components/{o.get('name')}", o.tag))
             unmodelled.append(("components", copy.deepcopy(o)))
     _check_actuator_refs(skel, actuators, src)
+    coords = set(skel.coordinate_names)
+    for r in passive:
+        c = getattr(r, "coordinate", None)
+        if c is not None and c not in coords:
+            raise ModelError(f"undefined coordinate {c!r}", where=f"{src}:ForceSet/{r.name}")
     meta = {k: _text(m, k) for k in ("credits", "publications", "length_units",
                                      "force_units") if _text(m, k) is not None}
     return OsimModel(m.get("name", path.stem), skel, tuple(muscles), tuple(actuators),
-                     wrap_objects, tuple(ignored), display, meta, src, tuple(unmodelled))
+                     wrap_objects, tuple(ignored), display, meta, src, tuple(unmodelled),
+                     tuple(passive))
 
 
 def _read_coordinate(c, joint, motion, where) -> Coordinate:
@@ -763,6 +779,9 @@ def write_osim(model: OsimModel, path) -> None:
     fs = _sub(_sub(me, "ForceSet", name="forceset"), "objects")
     for rec in (*model.muscles, *model.actuators):
         _write_force(fs, rec)
+    for rec in model.passive:
+        if hasattr(rec, "cls") and rec.cls in _passive.OPENSIM_PASSIVE_CLASSES:
+            fs.append(rec.to_xml())
     for e in extra.pop("ForceSet", []):
         fs.append(copy.deepcopy(e))
     ms = _sub(_sub(me, "MarkerSet", name="markerset"), "objects")

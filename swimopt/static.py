@@ -520,7 +520,12 @@ def build_recruitment_frames(model: Model, time: np.ndarray, Q: np.ndarray,
     Rb, pb = _body_poses(model, Q)
     W = (_wrench_array(model, loads, Rb, pb) if loads
          else np.zeros((N, 6, len(model.bodies))))
-    tau = _inverse_dynamics(model, Q, U, A, W, loads)[:, rows_of_ind]
+    tau = _inverse_dynamics(model, Q, U, A, W, loads)
+    if model.passive_elements:
+        # Passive elements (limit forces, ligaments, a suit) act like OpenSim's
+        # acceleration offset: the actuators supply what they leave over.
+        tau = tau - np.atleast_2d(model.passive_forces(Q, U, reduced=True))
+    tau = tau[:, rows_of_ind]
 
     # -- muscles -----------------------------------------------------------------
     recs = [r for r in model.muscle_records if r.applies_force]

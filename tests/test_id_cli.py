@@ -125,27 +125,37 @@ def test_shipped_20302_setup_is_read_relative_to_its_folder(shared, tmp_path, ca
     assert not (tmp_path / "x.sto").exists()
 
 
-def test_ignored_force_elements_are_echoed(shared, tmp_path, capsys):
-    """A force element swimopt does not model (a CoordinateLimitForce) is listed in the
-    JSON ``ignored``, in a warning and in the .sto header."""
+def test_passive_force_elements_are_included_as_opensim_does(shared, tmp_path, capsys):
+    """A CoordinateLimitForce is modelled (not ignored): the joint moments are what it
+    leaves over, ID - passive, as OpenSim's tool computes with the element enabled."""
     src = (shared / MODELS["simbody"]).read_text()
     i = src.index('<Thelen2003Muscle name="glut_med1_r">')
     clf = ('<CoordinateLimitForce name="knee_limit"><coordinate>knee_angle_r</coordinate>'
-           '<upper_stiffness>10</upper_stiffness><upper_limit>5</upper_limit>'
+           '<upper_stiffness>10</upper_stiffness><upper_limit>-60</upper_limit>'
            '<lower_stiffness>10</lower_stiffness><lower_limit>-90</lower_limit>'
            '<damping>0.01</damping><transition>2</transition></CoordinateLimitForce>')
     model = tmp_path / "with_limit.osim"
     model.write_text(src[:i] + clf + src[i:])
-    out = tmp_path / "id.sto"
-    assert main(["id", str(model), str(_files(shared)["coordinates"]), "--t0", "0.5",
-                 "--t1", "0.6", "--out", str(out), "--json"]) == 0
+    args = [str(_files(shared)["coordinates"]), "--t0", "0.5", "--t1", "0.6", "--json"]
+    assert main(["id", str(model), *args, "--out", str(tmp_path / "a.sto")]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["ignored"] == [{"element": "ForceSet/knee_limit",
-                                   "class": "CoordinateLimitForce"}]
-    assert any("knee_limit" in w for w in summary["warnings"])
-    header = read_storage(out).header
-    assert header["swimopt_ignored"] == "ForceSet/knee_limit (CoordinateLimitForce)"
-    assert summary["lowpass_hz"] is None and summary["n_frames"] == 7
+    assert summary["ignored"] == [] and summary["n_frames"] == 7
+    assert main(["id", str(shared / MODELS["simbody"]), *args,
+                 "--out", str(tmp_path / "b.sto")]) == 0
+    capsys.readouterr()
+    a, b = read_storage(tmp_path / "a.sto"), read_storage(tmp_path / "b.sto")
+    # Independent: the limit force of the same model evaluated on its own.
+    from swimopt import load_model
+    from swimopt.motion import motion_from_table
+
+    m = load_model(model)
+    mo = motion_from_table(m, read_storage(_files(shared)["coordinates"]), t0=0.5, t1=0.6)
+    passive = m.passive_forces(mo.q, mo.qd)[:, m.coordinates.index("knee_angle_r")]
+    k = a.labels.index("knee_angle_r_moment")
+    np.testing.assert_allclose(a.data[:, k], b.data[:, k] - passive, atol=1e-9)
+    assert np.abs(passive).max() > 0.1          # the limit is engaged in these frames
+    others = [j for j, lab in enumerate(a.labels) if lab != "knee_angle_r_moment"]
+    np.testing.assert_allclose(a.data[:, others], b.data[:, others], atol=1e-9)
 
 
 def test_shipped_reference_output_of_an_older_opensim(shared, tmp_path):

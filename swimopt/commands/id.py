@@ -101,7 +101,7 @@ def _existing(path, what: str) -> Path:
 
 def run(model_path, coordinates, out, external_loads=None, lowpass_hz=None, t0=None,
         t1=None, dependent: str = "couplers", exclude_muscles: bool = True,
-        smoothing: str = "floor") -> dict:
+        exclude_all: bool = False, smoothing: str = "floor") -> dict:
     """Run inverse dynamics and write ``out``; return the summary (see module notes).
 
     Everything is computed before the file is written (atomically), so an error
@@ -171,6 +171,10 @@ def run(model_path, coordinates, out, external_loads=None, lowpass_hz=None, t0=N
     else:
         flat = [np.zeros((3, 0))] * 3
     tau = np.array(F(motion.q.T, motion.qd.T, motion.qdd.T, *flat)).T   # (n, nq)
+    if model.passive_elements and not exclude_all:
+        # OpenSim's tool keeps every force element it is not told to exclude: the joint
+        # moments are what the passive elements (limit forces, ligaments) leave over.
+        tau = tau - model.passive_forces(motion.q, motion.qd)
     t_solve = time.perf_counter() - t_solve
 
     order = tree_order(model)
@@ -221,7 +225,7 @@ def _main(args: argparse.Namespace) -> int:
     model, coords, loads, out = args.model, args.coordinates, args.external_loads, args.out
     lowpass, t0, t1 = (_number(args.lowpass, "--lowpass"), _number(args.t0, "--t0"),
                        _number(args.t1, "--t1"))
-    exclude_muscles = True
+    exclude_muscles, exclude_all = True, False
     if args.setup is not None:
         from ..setups import read_id_setup
 
@@ -237,6 +241,7 @@ def _main(args: argparse.Namespace) -> int:
         t1 = t1 if t1 is not None else (hi if math.isfinite(hi) else None)
         excl = {x.upper() for x in s.forces_to_exclude}
         exclude_muscles = bool(excl & {"MUSCLES", "ACTUATORS", "ALL"})
+        exclude_all = "ALL" in excl
     if model is None or coords is None:
         raise ConfigError("MODEL and COORDS are required", where="swimopt id",
                           hint="swimopt id MODEL COORDS.mot --out ID.sto, or --setup "
@@ -245,7 +250,7 @@ def _main(args: argparse.Namespace) -> int:
         lowpass = None
     summary = run(model, coords, out, external_loads=loads, lowpass_hz=lowpass, t0=t0,
                   t1=t1, dependent=args.dependent, exclude_muscles=exclude_muscles,
-                  smoothing="search" if args.exact_splines else "floor")
+                  exclude_all=exclude_all, smoothing="search" if args.exact_splines else "floor")
     summary["wall_time_s"] = time.perf_counter() - start
     if args.json:
         print(json.dumps(summary, indent=2))
