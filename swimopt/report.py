@@ -296,9 +296,27 @@ def _timing(cases, figs: Figures) -> str:
               fontsize=6, loc="lower right")
     html_fig = figs.add(fig, "activation_timing", f"Activation above {THRESHOLD} per muscle "
                         "group and case, over the synthesised EMG windows (grey)")
+    # Recruitment order: groups sorted by the start of their longest burst.
+    order_rows = []
+    for label, r, prefix in cases:
+        onsets = []
+        for group in groups:
+            a = _group_activation(r, prefix, group)
+            if a is None:
+                continue
+            bursts = _bursts(_cycle_percent(r), a)
+            if bursts:
+                lo, hi = max(bursts, key=lambda b: b[1] - b[0])
+                onsets.append((lo, group))
+        order_rows.append((label, " → ".join(f"{g} ({lo:.0f} %)" for lo, g in
+                                             sorted(onsets)) or "none above threshold"))
     return ("<h3>Activation timing</h3>" + html_fig +
             _table(rows, ("muscle group", "case", f"bursts above {THRESHOLD}",
-                          "time above threshold (% cycle)")))
+                          "time above threshold (% cycle)")) +
+            "<h3>Recruitment order</h3><p>Muscle groups ordered by the onset of their "
+            f"longest burst above {THRESHOLD} (seed paper: biceps femoris → rectus femoris "
+            "→ tensor fasciae latae → gluteus maximus).</p>" +
+            _table(order_rows, ("case", "recruitment order (onset, % cycle)")))
 
 
 def _comparison(cases, figs: Figures) -> str:

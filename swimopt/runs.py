@@ -80,3 +80,146 @@ def _run_glide(problem: Problem, progress) -> Result:
 
 register_kind("glide_drag", _parse_glide, _run_glide,
               "passive drag of the streamlined glide at given speeds")
+
+
+# -- breaststroke kick: forward simulation + static optimisation with SWUM loads ---------
+
+@dataclass(frozen=True)
+class KickSettings:
+    """Static optimisation of the default kick on the default swimmer (SWUM loads)."""
+
+    model: str = "swimmer"
+    cycle_time: float = 1.2
+    cycles: int = 8
+    steps_per_cycle: int = 60
+    initial_speed: float = 0.8
+    criteria: tuple[str, ...] = ("squared", "minmax")
+    reserves: float = 1.0
+    passive_joint_resistance: bool = False
+    passive_fiber_forces: bool = True
+
+
+def _parse_kick(sec: Section, base: Path) -> KickSettings:
+    from .recruitment import parse_criterion
+
+    crit = sec.get("criteria", list, ["squared", "minmax"])
+    if not crit or not all(isinstance(c, str) for c in crit):
+        raise ConfigError("criteria must be a non-empty list of names",
+                          where=sec._path("criteria"),
+                          expected='e.g. ["squared", "minmax", "power:3"]')
+    for c in crit:
+        parse_criterion(c, where=sec._path("criteria"))
+    cycles = sec.get("cycles", int, 8)
+    steps = sec.get("steps_per_cycle", int, 60)
+    if cycles < 2 or steps < 10:
+        raise ConfigError(f"cycles = {cycles}, steps_per_cycle = {steps}", where=sec.where,
+                          expected="cycles ≥ 2 and steps_per_cycle ≥ 10")
+    return KickSettings(model=sec.get("model", str, "swimmer"),
+                        cycle_time=sec.get("cycle_time", float, 1.2, positive=True),
+                        cycles=cycles, steps_per_cycle=steps,
+                        initial_speed=sec.get("initial_speed", float, 0.8),
+                        criteria=tuple(crit),
+                        reserves=sec.get("reserves", float, 1.0, positive=True),
+                        passive_joint_resistance=sec.get("passive_joint_resistance", bool,
+                                                         False),
+                        passive_fiber_forces=sec.get("passive_fiber_forces", bool, True))
+
+
+# Segments whose fluid forces the seed paper reports (its Fig. 8), right side.
+_SEED_SEGMENTS = ("right_thigh", "right_shank", "right_upper_arm", "right_forearm",
+                  "right_foot", "right_hand")
+
+
+def _run_kick(problem: Problem, progress) -> Result:
+    from . import breaststroke as bs
+    from . import static
+    from .body import SEGMENT_NAMES
+    from .model import load_model
+    from .recruitment import parse_criterion
+
+    s: KickSettings = problem.settings
+    model = load_model(s.model)
+    if getattr(model, "swum", None) is None:
+        raise ConfigError(f"model {s.model!r} carries no SWUM body",
+                          where=f"{problem.path.name}: breaststroke_kick.model",
+                          hint="use a swimmer bundle (data/models/swimmer)")
+    if s.passive_joint_resistance:
+        from .passive import default_passive_moments
+
+        model.add_passive(default_passive_moments(model.skeleton))
+    progress(f"forward simulation: {s.cycles} cycles of {s.cycle_time:g} s")
+    sim = bs.simulate_kick(s.cycle_time, s.cycles, s.steps_per_cycle, s.initial_speed,
+                           model=model)
+    t, q, qd, qdd = bs.last_cycle(sim)
+    speeds = [c["mean_speed_m_s"] for c in sim.cycles]
+    progress("cycle speeds (m/s): " + " ".join(f"{v:.3f}" for v in speeds))
+    loads, F, p, base = bs.fluid_loads(sim, q, qd, qdd)
+    progress("building the static-optimisation frames (muscle paths at every frame)")
+    fn = static.prepare(model, False)
+    sf = static.build_recruitment_frames(
+        model, t, q, qd, qdd, loads, reserves=s.reserves, functions=fn,
+        ignore_passive_fiber_force=not s.passive_fiber_forces)
+    fr = sf.frames
+    m = fr.n_muscles
+    series = {
+        "q": Series(q, tuple(model.coordinates), "rad or m"),
+        "u": Series(qd, tuple(model.coordinates), "rad/s or m/s"),
+        "generalized_forces": Series(sf.tau, fr.coordinates, "N m or N"),
+        "base_residual": Series(base, bs.BASE, "N m or N"),
+        "fluid/Fx": Series(F[:, 0, :], SEGMENT_NAMES, "N"),
+        "fluid/Fy": Series(F[:, 2, :], SEGMENT_NAMES, "N"),
+        "fluid/Fvertical": Series(F[:, 1, :], SEGMENT_NAMES, "N"),
+    }
+    pts, labels = bs.stick_points(model, q)
+    series["stick_figure"] = Series(pts, labels, "m")
+    alab, acol = [], []
+    for seg in _SEED_SEGMENTS:
+        k = SEGMENT_NAMES.index(seg)
+        for c, arr in (("px", p[:, 0, k]), ("py", p[:, 1, k]), ("pz", p[:, 2, k]),
+                       ("fx", F[:, 0, k]), ("fy", F[:, 1, k]), ("fz", F[:, 2, k])):
+            alab.append(f"{seg}_{c}")
+            acol.append(arr)
+    series["fluid_arrows"] = Series(np.stack(acol, 1), tuple(alab), "m (p), N (f)")
+    scalars = {
+        "cycle_time": (s.cycle_time, "s"),
+        "mean_speed": (speeds[-1], "m/s"),
+        "mean_speed_change_last_cycles": (abs(speeds[-1] - speeds[-2]) / speeds[-1], "1"),
+        "propulsive_efficiency": (sim.cycles[-1]["efficiency"], "1"),
+        "propulsive_efficiency_positive_power": (sim.cycles[-1]["efficiency_positive"], "1"),
+        "thrust": (sim.cycles[-1]["thrust_N"], "N"),
+        "joint_power": (sim.cycles[-1]["power_W"], "W"),
+        "max_pelvis_residual": (float(np.abs(base).max()), "N m or N"),
+    }
+    for seg in _SEED_SEGMENTS:
+        k = SEGMENT_NAMES.index(seg)
+        scalars[f"peak_fluid_force/{seg}"] = (float(np.abs(F[:, [0, 2], k]).max()), "N")
+    for coord in ("hip_flexion_r", "knee_angle_r", "ankle_angle_r"):
+        if coord in fr.coordinates:
+            col = sf.tau[:, fr.coordinates.index(coord)]
+            scalars[f"peak_moment/{coord}/max"] = (float(col.max()), "N m")
+            scalars[f"peak_moment/{coord}/min"] = (float(col.min()), "N m")
+    solver = {"criteria": list(s.criteria), "reserves": s.reserves,
+              "cycle_speeds_m_s": speeds, "kinds": list(sf.kinds)}
+    for c in s.criteria:
+        crit = parse_criterion(c)
+        progress(f"static optimisation, criterion {crit.label}")
+        sol = static.solve_frames(fr, crit)
+        key = crit.label.replace(":", "_")
+        series[f"{key}/activations"] = Series(sol.x[:, :m], fr.actuators[:m], "1")
+        series[f"{key}/reserve_controls"] = Series(sol.x[:, m:], fr.actuators[m:], "1")
+        forces = sf.force_per_control * sol.x + sf.passive
+        series[f"{key}/forces"] = Series(forces, fr.actuators, "N or N m")
+        series[f"{key}/residual"] = Series(sol.residual, ("max_abs_equilibrium_residual",),
+                                           "N m or N")
+        series[f"{key}/beta"] = Series(sol.beta, ("max_muscle_activation",), "1")
+        scalars[f"{key}/max_residual"] = (float(sol.residual.max()), "N m or N")
+        scalars[f"{key}/n_infeasible"] = (float(np.sum(~sol.feasible)), "1")
+        scalars[f"{key}/peak_activation"] = (float(sol.beta.max()), "1")
+        solver[f"{key}/status"] = sorted(set(sol.status))
+    return Result(kind="breaststroke_kick", name=problem.name, time=t, series=series,
+                  scalars=scalars,
+                  provenance=collect_provenance(problem.text, {}), solver=solver)
+
+
+register_kind("breaststroke_kick", _parse_kick, _run_kick,
+              "static optimisation of the default kick with SWUM fluid loads")

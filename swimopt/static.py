@@ -496,7 +496,8 @@ def build_recruitment_frames(model: Model, time: np.ndarray, Q: np.ndarray,
                              loads: list[list[BodyLoad]] | None = None, *,
                              opensim_compatible: bool = False,
                              reserves: float | None = None,
-                             functions: SOFunctions | None = None) -> SOFrames:
+                             functions: SOFunctions | None = None,
+                             ignore_passive_fiber_force: bool = False) -> SOFrames:
     """Per-frame ``A x = b`` for the model's muscles and actuators.
 
     Parameters
@@ -507,6 +508,9 @@ def build_recruitment_frames(model: Model, time: np.ndarray, Q: np.ndarray,
     opensim_compatible : OpenSim's StaticOptimization semantics (module docstring)
     reserves : optimal force of the reserve actuators to add, or None
     functions : from :func:`prepare` (built here when None)
+    ignore_passive_fiber_force : drop the muscles' passive fibre force in the default
+        mode (MocoInverse's ``ModOpIgnorePassiveFiberForcesDGF``); with rigid tendons
+        it grows without bound at the extreme postures of a kick
     """
     N = len(time)
     names = model.coordinates
@@ -555,6 +559,8 @@ def build_recruitment_frames(model: Model, time: np.ndarray, Q: np.ndarray,
             f1 = np.array(f(lmt.T, vmt.T, np.ones((m, N)))[0]).T
             f0 = np.array(f(lmt.T, vmt.T, np.zeros((m, N)))[0]).T
             unit, passive = f1 - f0, f0
+            if ignore_passive_fiber_force:
+                passive = np.zeros_like(f0)
         mlb = np.array([p.min_control for p in params])
         mub = np.array([p.max_control for p in params])
     # -- actuators ---------------------------------------------------------------

@@ -1,0 +1,173 @@
+"""The default breaststroke kick on the default swimmer: motion, markers, fluid loads, SO.
+
+Pipeline (every step a plain function of the previous one's output):
+
+1. :func:`simulate_kick` — the synthesised kick (:mod:`swimopt.kick`) prescribed on the
+   swimmer's legs, arms streamlined overhead, and the pelvis's 6 DOF integrated under
+   the SWUM forces, gravity and buoyancy (:class:`swimopt.swimming.MultibodySwimmer`)
+   over several cycles until the cycle speed is steady;
+2. :func:`last_cycle` — the last cycle's q, q̇, q̈ of *all* coordinates (pelvis included),
+   so inverse dynamics on it closes with a near-zero pelvis residual;
+3. :func:`fluid_loads` — the SWUM wrench of every cone summed onto its skeleton body
+   (:class:`swimopt.model.BodyLoad`, ground frame);
+4. :func:`kick_static_optimization` — static optimisation per frame with those loads,
+   for each recruitment criterion.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ConfigError
+
+__all__ = ["KickSimulation", "simulate_kick", "last_cycle", "fluid_loads",
+           "stick_points", "write_kick_files", "BASE"]
+
+BASE = ("pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx", "pelvis_ty",
+        "pelvis_tz")
+
+# Skeleton body origins drawn as the stick figure's joints (report animation).
+STICK_BODIES = {"pelvis": "pelvis", "lumbar": "torso", "thorax": "thorax", "neck": "head",
+                "hip_r": "femur_r", "hip_l": "femur_l", "knee_r": "tibia_r",
+                "knee_l": "tibia_l", "ankle_r": "talus_r", "ankle_l": "talus_l",
+                "heel_r": "calcn_r", "heel_l": "calcn_l", "toe_r": "toes_r",
+                "toe_l": "toes_l", "shoulder_r": "humerus_r", "shoulder_l": "humerus_l",
+                "elbow_r": "ulna_r", "elbow_l": "ulna_l", "wrist_r": "hand_r",
+                "wrist_l": "hand_l"}
+
+
+@dataclass(frozen=True)
+class KickSimulation:
+    """A forward simulation of the kick on the swimmer (all arrays on the RK4 grid)."""
+
+    model: object
+    mbs: object
+    cycle_time: float
+    steps: int
+    time: np.ndarray          # (m,) s
+    q: np.ndarray             # (m, n) all coordinates
+    qd: np.ndarray
+    qdd: np.ndarray
+    cycles: tuple[dict, ...]  # per-cycle swimming outputs (speed, thrust, efficiency)
+    fluid_F: np.ndarray       # (m, 3, 21) cone forces, ground
+    cone_p: np.ndarray        # (m, 3, 21) cone roots, ground
+
+
+def simulate_kick(cycle_time: float = 1.2, cycles: int = 8, steps: int = 60,
+                  initial_speed: float = 0.8, depth: float = 0.3, model=None
+                  ) -> KickSimulation:
+    """Integrate the swimmer's free base under the kick (see the module docstring)."""
+    from . import swimming as sw
+    from .kick import breaststroke_kick
+    from .model import load_model
+    from .swimmer import glide_pose
+
+    if cycles < 2 or steps < 10:
+        raise ConfigError(f"cycles = {cycles}, steps = {steps}", where="kick",
+                          expected="at least 2 cycles and 10 steps per cycle")
+    model = model or load_model("swimmer")
+    skel, swum = model.skeleton, model.swum
+    q0, _ = glide_pose(skel, swum, depth=depth, bounded=True)
+    mbs = sw.MultibodySwimmer(skel, swum, base=BASE)
+    motion = sw.kick_motion(skel, q0, breaststroke_kick(cycle_time))
+    qd0 = np.zeros(6)
+    qd0[3] = initial_speed                  # pelvis_tx rate: forward along ground x
+    r = sw.simulate_multibody(mbs, motion, cycle_time, cycles, steps,
+                              q0[mbs.base_index], qd0)
+    return KickSimulation(model=model, mbs=mbs, cycle_time=cycle_time, steps=steps,
+                          time=r["time"], q=r["q"], qd=r["qd"], qdd=r["qdd"],
+                          cycles=tuple(r["cycles"]), fluid_F=r["F"], cone_p=r["p"])
+
+
+def last_cycle(sim: KickSimulation):
+    """(time from 0 (s), q, qd, qdd) of the last cycle, the end point excluded."""
+    i1 = sim.time.size - 1
+    i0 = i1 - sim.steps
+    sl = slice(i0, i1)
+    return (sim.time[sl] - sim.time[i0], sim.q[sl], sim.qd[sl], sim.qdd[sl])
+
+
+def fluid_loads(sim: KickSimulation, q, qd, qdd):
+    """Per frame the SWUM wrenches as BodyLoads, and the cone forces/roots.
+
+    Returns (loads: list of list of BodyLoad, F (N, 3, 21), p (N, 3, 21), base residual
+    (N, 6) of inverse dynamics with these loads — zero for a forward-simulated motion).
+    """
+    from .model import BodyLoad
+
+    mbs, model = sim.mbs, sim.model
+    N = q.shape[0]
+    out = mbs.cones.map(N)(q.T, qd.T, qdd.T)
+    F = np.asarray(out[6]).reshape(3, N, 21).transpose(1, 0, 2)
+    M = np.asarray(out[7]).reshape(3, N, 21).transpose(1, 0, 2)
+    p = np.asarray(out[1]).reshape(3, N, 21).transpose(1, 0, 2)
+    names = [c.body for c in model.swum.cones]
+    loads = []
+    for t in range(N):
+        per = {}
+        for s, body in enumerate(names):
+            f, mo, pt = F[t, :, s], M[t, :, s], p[t, :, s]
+            # Moments about the cone root; moved to a common point (the first cone's
+            # root of this body) so one BodyLoad per body carries the whole wrench.
+            if body not in per:
+                per[body] = [pt.copy(), np.zeros(3), np.zeros(3)]
+            ref = per[body][0]
+            per[body][1] += f
+            per[body][2] += mo + np.cross(pt - ref, f)
+        loads.append([BodyLoad(body=b, force=v[1], point=v[0], torque=v[2])
+                      for b, v in per.items()])
+    tau = np.atleast_2d(model.inverse_dynamics(q, qd, qdd, loads))
+    base = tau[:, [model.coordinates.index(c) for c in BASE]]
+    return loads, F, p, base
+
+
+def stick_points(model, q) -> tuple[np.ndarray, tuple[str, ...]]:
+    """(N, 3 k) ground positions of the stick-figure joints, labels ``<point>_x|y|z``."""
+    q = np.atleast_2d(q)
+    N, nb = q.shape[0], len(model.bodies)
+    _, P = model.functions.body_poses.map(N)(q.T)
+    P = np.asarray(P).reshape(3, N, nb)                 # origins, ground
+    cols, labels = [], []
+    for point, body in STICK_BODIES.items():
+        if body not in model.bodies:
+            continue
+        k = model.bodies.index(body)
+        for a, ax in enumerate("xyz"):
+            cols.append(P[a, :, k])
+            labels.append(f"{point}_{ax}")
+    return np.stack(cols, axis=1), tuple(labels)
+
+
+def write_kick_files(folder, sim: KickSimulation, noise_m: float = 0.0, seed: int = 0):
+    """``breaststroke_kick.mot`` (all coordinates, degrees for rotations, the pelvis from
+    the forward simulation) and ``breaststroke_kick.trc`` (synthetic markers from the
+    model's forward kinematics, optional Gaussian noise in m) in ``folder``."""
+    from pathlib import Path
+
+    from .kinematics import rotational_coordinates
+    from .storage import Table, write_storage
+    from .trc import MarkerData, write_trc
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    t, q, _, _ = last_cycle(sim)
+    model = sim.model
+    rot = set(rotational_coordinates(model))
+    data = np.array([np.degrees(q[:, j]) if c in rot else q[:, j]
+                     for j, c in enumerate(model.coordinates)]).T
+    header = {"source": "swimopt forward simulation of the synthesised kick "
+                        "(REFERENCE.md §9.5; synthesised, not measured)",
+              "cycle_time_s": f"{sim.cycle_time:g}"}
+    mot = folder / "breaststroke_kick.mot"
+    write_storage(mot, Table(t, list(model.coordinates), data, True, "breaststroke_kick",
+                             header))
+    xyz = np.asarray(model.marker_positions(q))          # (N, m, 3)
+    if noise_m > 0:
+        xyz = xyz + np.random.default_rng(seed).normal(0.0, noise_m, xyz.shape)
+    rate = 1.0 / float(np.median(np.diff(t)))
+    trc = folder / "breaststroke_kick.trc"
+    write_trc(trc, MarkerData(time=t, names=list(model.markers), xyz=xyz, data_rate=rate,
+                              camera_rate=rate, units="m", frames=np.arange(1, t.size + 1),
+                              header={}), units="mm")
+    return mot, trc

@@ -1,0 +1,62 @@
+"""The main job: the default kick on the default swimmer, SWUM loads, SO per criterion."""
+import numpy as np
+import pytest
+
+from swimopt import breaststroke as bs
+from swimopt.cli import main
+from swimopt.result import Result
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return bs.simulate_kick(cycle_time=1.2, cycles=3, steps=30, initial_speed=0.3)
+
+
+def test_forward_simulated_motion_closes_inverse_dynamics(sim):
+    t, q, qd, qdd = bs.last_cycle(sim)
+    assert t.size == 30 and t[0] == 0.0
+    loads, F, p, base = bs.fluid_loads(sim, q, qd, qdd)
+    # The pelvis is driven only by water, gravity and buoyancy: no hand of god.
+    assert np.abs(base).max() < 1e-8
+    # Independent: the summed body loads equal the summed cone forces per frame.
+    total = np.array([sum(L.force for L in frame) for frame in loads])
+    np.testing.assert_allclose(total, F.sum(axis=2), atol=1e-9)
+    assert all(c["mean_speed_m_s"] > 0 for c in sim.cycles)
+
+
+def test_kick_files_round_trip(sim, tmp_path):
+    from swimopt.storage import read_storage
+    from swimopt.trc import read_trc
+
+    mot, trc = bs.write_kick_files(tmp_path, sim)
+    tab = read_storage(mot)
+    model = sim.model
+    assert tab.labels == list(model.coordinates) and tab.in_degrees
+    _, q, _, _ = bs.last_cycle(sim)
+    k = model.coordinates.index("knee_angle_r")
+    np.testing.assert_allclose(np.radians(tab.data[:, k]), q[:, k], atol=1e-9)
+    markers = read_trc(trc)
+    np.testing.assert_allclose(markers.xyz, model.marker_positions(q), atol=1e-6)
+
+
+@pytest.mark.slow
+def test_main_job_problem(tmp_path, capsys):
+    """problems/breaststroke_kick.toml (shortened): equilibrium in every frame for both
+    criteria, min/max envelope no higher than the squared one, report written."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "problems" /
+            "breaststroke_kick.toml").read_text()
+    text = text.replace("cycles = 8 ", "cycles = 3 ").replace("steps_per_cycle = 60",
+                                                              "steps_per_cycle = 30")
+    p = tmp_path / "kick.toml"
+    p.write_text(text)
+    assert main(["run", str(p), "--out", str(tmp_path / "out")]) == 0
+    r = Result.load(tmp_path / "out" / "solution.h5")
+    for crit in ("squared", "minmax"):
+        assert r.scalars[f"{crit}/max_residual"][0] <= 1e-6
+        assert r.scalars[f"{crit}/n_infeasible"][0] == 0
+    assert np.all(r.series["minmax/beta"].values <= r.series["squared/beta"].values + 1e-6)
+    assert r.scalars["max_pelvis_residual"][0] < 1e-8
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "Recruitment order" in html and "Criterion comparison" in html
