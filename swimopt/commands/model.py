@@ -36,7 +36,31 @@ def register(subparsers) -> None:
                    help="air in the chest cones in litres (default 4.4)")
     b.add_argument("--json", action="store_true", help="print the build report as JSON")
     b.set_defaults(func=_build)
+    k = sub.add_parser(
+        "build-kick", help="regenerate data/motions/breaststroke_kick.{mot,trc}",
+        description="Forward-simulate the default kick on the default swimmer and write "
+        "the last cycle's coordinates (pelvis included) as .mot and the model's markers "
+        "as a synthetic .trc.")
+    k.add_argument("--out", metavar="DIR", default=None,
+                   help="output folder (default: the package's data/motions)")
+    k.add_argument("--cycle-time", type=float, default=1.2, help="s (default 1.2)")
+    k.add_argument("--cycles", type=int, default=8, help="simulated cycles (default 8)")
+    k.add_argument("--steps", type=int, default=60, help="frames per cycle (default 60)")
+    k.add_argument("--noise", type=float, default=0.0, help="marker noise SD in m")
+    k.set_defaults(func=_build_kick)
     p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
+
+
+def _build_kick(args) -> int:
+    from ..breaststroke import simulate_kick, write_kick_files
+    from ..resources import data_path
+
+    sim = simulate_kick(args.cycle_time, args.cycles, args.steps)
+    out = args.out or data_path("motions")
+    mot, trc = write_kick_files(out, sim, noise_m=args.noise)
+    print(f"wrote {mot} and {trc}; cycle speeds (m/s): "
+          + " ".join(f"{c['mean_speed_m_s']:.3f}" for c in sim.cycles))
+    return 0
 
 
 def _build(args) -> int:
