@@ -49,7 +49,8 @@ from .codegen import compiled
 from .errors import DataError, ModelError
 from .osim import OsimModel, read_osim, read_force_set, write_osim
 
-__all__ = ["Model", "load_model", "BodyLoad", "ModelFunctions", "DEPENDENT_TOLERANCE"]
+__all__ = ["Model", "load_model", "find_model", "BodyLoad", "ModelFunctions",
+           "DEPENDENT_TOLERANCE"]
 
 DEPENDENT_TOLERANCE = 1e-9
 
@@ -539,10 +540,10 @@ class Model:
         return self._ret(out, batch)
 
 
-def load_model(path_or_name) -> Model:
-    """Load a model: an OpenSim 4.x .osim file, a model folder (``<name>/<name>.osim``
-    plus ``swum.toml`` for a swimmer; the SWUM cones are then ``model.swum``), or the
-    name of a model shipped in swimopt's data/models folder (``"swimmer"``)."""
+def find_model(path_or_name) -> Path:
+    """The file or bundle folder a model argument names: a path to an .osim file or a
+    model folder, or the name of a model shipped in data/models (``"swimmer"``).
+    Raises MissingFileError when there is none."""
     p = Path(path_or_name)
     if not p.exists():
         from .resources import data_path
@@ -556,6 +557,14 @@ def load_model(path_or_name) -> Model:
         raise MissingFileError("model file not found", where=str(path_or_name),
                                hint="give a path to an .osim file, a model folder or the "
                                "name of a shipped model (e.g. swimmer)")
+    return p
+
+
+def load_model(path_or_name) -> Model:
+    """Load a model: an OpenSim 4.x .osim file, a model folder (``<name>/<name>.osim``
+    plus ``swum.toml`` for a swimmer; the SWUM cones are then ``model.swum``), or the
+    name of a model shipped in swimopt's data/models folder (``"swimmer"``)."""
+    p = find_model(path_or_name)
     if p.is_dir():
         # A model bundle: <dir>/<dir>.osim plus, for swimmers, the SWUM cones (swum.toml).
         from .swimmer import load_swimmer

@@ -126,9 +126,9 @@ def run(model_path, coordinates, out, external_loads=None, lowpass_hz=None, t0=N
     if out.suffix.lower() not in (".sto", ".mot"):
         raise ConfigError(f"output {out.name!r}", where="--out",
                           expected="a .sto (or .mot) file name")
-    mp = Path(model_path)
-    if mp.suffix.lower() == ".osim" and not mp.is_file():
-        raise MissingFileError("model file not found", where=str(mp))
+    from ..model import find_model
+
+    find_model(model_path)
     t_read = time.perf_counter()
     model = load_model(model_path)
     warnings = []

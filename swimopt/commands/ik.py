@@ -86,9 +86,9 @@ def run(args) -> int:
         setup = read_ik_setup(_existing(args.setup, "setup file"))
     s_hint = "give it on the command line or in the setup file"
     model_path = args.model or (setup.model_file if setup else None)
-    model_path = _existing(_need(model_path, "model", s_hint), "model file",
-                           "paths in a setup are relative to the setup file; "
-                           "give the model on the command line to override")
+    from ..model import find_model
+
+    model_path = find_model(_need(model_path, "model", s_hint))
     marker_path = _existing(_need(args.markers or (setup.marker_file if setup else None),
                                   "marker file", s_hint), "marker file")
     if args.tasks:

@@ -60,9 +60,9 @@ def run(args) -> int:
     if model_path is None:
         raise ConfigError("no model given", where="swimopt scale",
                           hint="give MODEL or the setup's model_file")
-    if not model_path.is_file():
-        raise MissingFileError("model file not found", where=str(model_path),
-                               hint="paths in a setup are relative to the setup file")
+    from ..model import find_model
+
+    model_path = find_model(model_path)
     for f in (setup.marker_file, setup.placer_marker_file, setup.marker_set_file):
         if f is not None and not Path(f).is_file():
             raise MissingFileError("file named by the setup not found", where=str(f),

@@ -138,8 +138,15 @@ def _inputs(args):
         raise ConfigError("no output folder", where="--out", expected="--out DIR")
     cfg["reserves"] = None if args.reserves is None else _number(args.reserves,
                                                                   "--reserves", True)
-    missing = [(k, Path(v)) for k in ("model", "coordinates", "external_loads")
+    from ..model import find_model
+
+    missing = [(k, Path(v)) for k in ("coordinates", "external_loads")
                for v in [cfg[k]] if v is not None and not Path(v).is_file()]
+    if cfg["model"] is not None:
+        try:
+            find_model(cfg["model"])
+        except FileNotFoundError:
+            missing.insert(0, ("model", Path(cfg["model"])))
     missing += [("actuators", Path(a)) for a in cfg["actuators"] if not Path(a).is_file()]
     if missing:
         from ..errors import MissingFileError
