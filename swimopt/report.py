@@ -460,8 +460,106 @@ def section_animation(results: Sequence[Result], figs: Figures) -> str | None:
             f"<script>{_ANIM_JS % {'id': sid}}</script>")
 
 
+# -- fluid forces, joint angles and moments, seed values ----------------------------------
+
+_FLUID_SEGMENTS = (("upper arm", "right_upper_arm"), ("forearm", "right_forearm"),
+                   ("thigh", "right_thigh"), ("shank", "right_shank"))
+
+
+def section_fluid(results: Sequence[Result], figs: Figures) -> str | None:
+    r = next((r for r in results if "fluid/Fx" in r.series and r.time.size), None)
+    if r is None:
+        return None
+    import matplotlib.pyplot as plt
+
+    pct = _cycle_percent(r)
+    fig, axes = plt.subplots(2, 2, figsize=(8, 5.2), sharex=True)
+    for ax, (title, seg) in zip(axes.ravel(), _FLUID_SEGMENTS):
+        for key, lab in (("fluid/Fx", "propulsive Fx"), ("fluid/Fy", "lateral Fy")):
+            s = r.series[key]
+            if seg in s.labels:
+                ax.plot(pct, s.column(seg), label=lab)
+        ax.set_title(f"right {title}", fontsize=9)
+        ax.axhline(0, color="k", lw=0.5)
+        ax.grid(alpha=0.3)
+    axes[1, 0].set_xlabel("% cycle")
+    axes[1, 1].set_xlabel("% cycle")
+    axes[0, 0].set_ylabel("N")
+    axes[1, 0].set_ylabel("N")
+    axes[0, 0].legend(fontsize=7)
+    return ("<h2>Fluid forces per segment</h2><p>SWUM forces in ground: x = swimming "
+            "direction (propulsive), y = lateral (as the seed paper's Eq. 17–18 and "
+            "Fig. 8).</p>" + figs.add(fig, "fluid_forces", "Propulsive and lateral fluid "
+                                      "forces of the right upper arm, forearm, thigh "
+                                      "and shank over the cycle"))
+
+
+_JOINTS = (("hip flexion", "hip_flexion_r"), ("knee flexion", "knee_angle_r"),
+           ("ankle dorsiflexion", "ankle_angle_r"))
+
+
+def section_joints(results: Sequence[Result], figs: Figures) -> str | None:
+    r = next((r for r in results if "q" in r.series and "generalized_forces" in r.series
+              and r.time.size), None)
+    if r is None:
+        return None
+    import matplotlib.pyplot as plt
+
+    q, tau = r.series["q"], r.series["generalized_forces"]
+    have = [(t, c) for t, c in _JOINTS if c in q.labels and c in tau.labels]
+    if not have:
+        return None
+    pct = _cycle_percent(r)
+    fig, axes = plt.subplots(2, len(have), figsize=(3 * len(have), 4.6), sharex=True)
+    axes = np.atleast_2d(axes).reshape(2, len(have))
+    for k, (title, c) in enumerate(have):
+        axes[0, k].plot(pct, np.degrees(q.column(c)))
+        axes[0, k].set_title(title, fontsize=9)
+        axes[1, k].plot(pct, tau.column(c), color="C3")
+        axes[1, k].set_xlabel("% cycle")
+        for a in axes[:, k]:
+            a.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("angle (deg)")
+    axes[1, 0].set_ylabel("moment (N m)")
+    return ("<h2>Joint angles and moments</h2><p>Right leg; moments from inverse dynamics "
+            "with the SWUM loads (positive in the coordinate's positive direction).</p>" +
+            figs.add(fig, "joint_angles_moments", "Hip, knee and ankle angles and "
+                     "net joint moments over the cycle"))
+
+
+# The seed paper's reported values (REFERENCE.md §10.4), with the swimopt scalar beside.
+SEED_VALUES = (
+    ("peak fluid force, thigh (N)", 10.9, "peak_fluid_force/right_thigh"),
+    ("peak fluid force, shank (N)", 31.2, "peak_fluid_force/right_shank"),
+    ("peak fluid force, upper arm (N)", 17.7, "peak_fluid_force/right_upper_arm"),
+    ("peak fluid force, forearm (N)", 20.3, "peak_fluid_force/right_forearm"),
+    ("peak hip extension moment (N m)", 64.4, "peak_moment/hip_flexion_r/min"),
+    ("peak knee extension moment (N m)", 62.4, "peak_moment/knee_angle_r/min"),
+    ("peak ankle dorsiflexion moment (N m)", 7.1, "peak_moment/ankle_angle_r/max"),
+    ("propulsive efficiency (SWUM, whole stroke)", 0.036, "propulsive_efficiency"),
+)
+
+
+def section_seed(results: Sequence[Result], figs: Figures) -> str | None:
+    r = next((r for r in results if r.kind == "breaststroke_kick"), None)
+    if r is None:
+        return None
+    rows = []
+    for label, seed, key in SEED_VALUES:
+        v = r.scalars.get(key)
+        rows.append((label, seed, abs(v[0]) if v else "—"))
+    return ("<h2>Seed paper values beside swimopt's</h2><p>Seed: one male breaststroker "
+            "(185 cm, 82 kg), measured whole stroke with arms, OpenSim SO (REFERENCE.md "
+            "§10.4). swimopt: the synthesised kick alone, arms streamlined, so the arm "
+            "forces and the efficiency are not like for like.</p>" +
+            _table(rows, ("quantity", "seed paper", "swimopt")))
+
+
 SECTIONS: list[Callable[[Sequence[Result], Figures], str | None]] = [
     section_glide,
+    section_seed,
+    section_fluid,
+    section_joints,
     section_activations,
     section_animation,
     section_scalars,

@@ -59,4 +59,6 @@ def test_main_job_problem(tmp_path, capsys):
     assert np.all(r.series["minmax/beta"].values <= r.series["squared/beta"].values + 1e-6)
     assert r.scalars["max_pelvis_residual"][0] < 1e-8
     html = (tmp_path / "out" / "report.html").read_text()
-    assert "Recruitment order" in html and "Criterion comparison" in html
+    for section in ("Recruitment order", "Criterion comparison", "Fluid forces per segment",
+                    "Joint angles and moments", "Seed paper values", "Animated swimmer"):
+        assert section in html, section
