@@ -191,51 +191,16 @@ def prescribed_kinematics(model, table, times, lowpass_hz: float | None = None):
 
     Returns (Q, U, A, defaulted names, (first, last) time of the processed data).
     """
-    from . import signal as sg
-    from .motion import _lowpass_iir, _spline_set, motion_type
+    from .motion import coordinate_splines, coordinates_at
 
-    names = list(model.coordinates)
     where = getattr(table, "name", "") or "motion"
-    found = [c for c in names if c in set(table.labels)]
-    if not found:
-        raise DataError("no column is a coordinate of the model", where=where,
-                        expected=f"columns named like {names[:4]}...")
-    sub = table.select(found).require_finite()
-    t = np.array(sub.time, float)
-    D = np.array(sub.data, float)
-    if t.size < 6:
-        raise DataError(f"{t.size} time samples", where=where,
-                        expected="at least 6 (quintic splines)")
-    if lowpass_hz is not None:
-        t, D = sg.pad(t, D, t.size // 2)
-        t, D = _lowpass_iir(t, D, float(lowpass_hz), "floor")
-    if table.in_degrees:
-        rot = [j for j, c in enumerate(found) if motion_type(model, c) == "rotational"]
-        D[:, rot] = D[:, rot] * (math.pi / 180.0)
+    t, splines, found = coordinate_splines(model, table, lowpass_hz, "floor", where)
     tq = np.asarray(times, float)
     if tq.min() < t[0] - 1e-12 or tq.max() > t[-1] + 1e-12:
         raise DataError(f"times {tq.min():.4f} to {tq.max():.4f} s lie outside the "
                         f"processed coordinates ({t[0]:.4f} to {t[-1]:.4f} s)",
                         where=where, hint="choose --t0/--t1 within the motion")
-    splines = _spline_set(t, D, "floor")
-    vals = [sg.evaluate_spline_set(splines, tq, k) for k in (0, 1, 2)]
-    n, nq = tq.size, len(names)
-    Q, U, A = np.empty((n, nq)), np.zeros((n, nq)), np.zeros((n, nq))
-    col = {c: j for j, c in enumerate(found)}
-    defaulted = []
-    for k, c in enumerate(model.skeleton.coordinates):
-        if c.name in col:
-            j = col[c.name]
-            Q[:, k], U[:, k], A[:, k] = vals[0][:, j], vals[1][:, j], vals[2][:, j]
-        else:
-            Q[:, k] = c.default_value
-            defaulted.append(c.name)
-    dep = {c.dependent for c in model.skeleton.couplers}
-    if dep:
-        ind = [names.index(c) for c in model.independent_coordinates]
-        r = model.functions.coupling.map(n)(Q[:, ind].T, U[:, ind].T, A[:, ind].T)
-        Q, U, A = (np.array(x).T for x in r[:3])
-        defaulted = [c for c in defaulted if c not in dep]
+    Q, U, A, defaulted = coordinates_at(model, splines, found, tq)
     return Q, U, A, tuple(defaulted), (float(t[0]), float(t[-1]))
 
 

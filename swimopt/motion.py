@@ -97,6 +97,8 @@ from .storage import Table
 __all__ = [
     "Motion",
     "motion_from_table",
+    "coordinate_splines",
+    "coordinates_at",
     "motion_type",
     "tree_order",
     "find_index",
@@ -246,8 +248,28 @@ def motion_from_table(model, table: Table, lowpass_hz: float | None = None,
     if t0 is not None and t1 is not None and t0 > t1:
         raise ConfigError(f"time range {t0!r} to {t1!r} s is reversed",
                           expected="t0 <= t1")
+    tf0, tf1 = float(table.time[0]), float(table.time[-1])
+    if (t0 is not None and t0 > tf1) or (t1 is not None and t1 < tf0):
+        raise DataError(f"time range {t0!r} to {t1!r} s lies outside the data "
+                        f"({tf0!r} to {tf1!r} s)", where=where)
+    t, splines, found = coordinate_splines(model, table, lowpass_hz, smoothing, where)
+    # As OpenSim, a given range is clipped to the processed (padded) storage, so a t0
+    # before the file's first time reports padded samples, as the tool does.
+    start = tf0 if t0 is None else max(float(t[0]), float(t0))
+    final = tf1 if t1 is None else min(float(t[-1]), float(t1))
+    i0, i1 = find_index(t, start), find_index(t, final)
+    times = t[i0:i1 + 1]
+    Q, U, A, defaulted = coordinates_at(model, splines, found, times,
+                                        couplers=dependent == "couplers")
+    return Motion(times, tuple(model.coordinates), Q, U, A, tuple(defaulted), lowpass_hz,
+                  dependent, smoothing)
+
+
+def coordinate_splines(model, table, lowpass_hz, smoothing: str, where: str):
+    """OpenSim's chain up to the splines: the table's model coordinates, padded and
+    low-pass filtered (when ``lowpass_hz``), degrees → radians for rotational ones, then
+    quintic GCV splines. Returns (processed times, splines, the coordinates found)."""
     names = list(model.coordinates)
-    dep = {c.dependent for c in model.skeleton.couplers}
     labels = set(table.labels)
     found = [c for c in names if c in labels]
     if not found:
@@ -255,10 +277,6 @@ def motion_from_table(model, table: Table, lowpass_hz: float | None = None,
                         expected=f"columns named like {names[:4]}...",
                         hint="column labels must equal the coordinate names; is this "
                              "the motion of this model?")
-    tf0, tf1 = float(table.time[0]), float(table.time[-1])
-    if (t0 is not None and t0 > tf1) or (t1 is not None and t1 < tf0):
-        raise DataError(f"time range {t0!r} to {t1!r} s lies outside the data "
-                        f"({tf0!r} to {tf1!r} s)", where=where)
     sub = table.select(found).require_finite()
     t = np.array(sub.time, dtype=float)
     D = np.array(sub.data, dtype=float)
@@ -271,20 +289,17 @@ def motion_from_table(model, table: Table, lowpass_hz: float | None = None,
     if table.in_degrees:
         rot = [j for j, c in enumerate(found) if motion_type(model, c) == "rotational"]
         D[:, rot] = D[:, rot] * (math.pi / 180.0)   # SimTK_DEGREE_TO_RADIAN
-    splines = _spline_set(t, D, smoothing)
+    return t, _spline_set(t, D, smoothing), found
 
-    # As OpenSim, a given range is clipped to the processed (padded) storage, so a t0
-    # before the file's first time reports padded samples, as the tool does.
-    start = tf0 if t0 is None else max(float(t[0]), float(t0))
-    final = tf1 if t1 is None else min(float(t[-1]), float(t1))
-    i0, i1 = find_index(t, start), find_index(t, final)
-    times = t[i0:i1 + 1]
+
+def coordinates_at(model, splines, found, times, couplers: bool = True):
+    """q, q̇, q̈ (n, n_coordinates) of every model coordinate at ``times``: the splines of
+    the ``found`` coordinates, default values for the others, and (``couplers``) the
+    dependent coordinates recomputed from their couplers. Returns (Q, U, A, defaulted)."""
+    names = list(model.coordinates)
     vals = [sg.evaluate_spline_set(splines, times, k) for k in (0, 1, 2)]
-
-    n, nq = times.size, len(names)
-    Q = np.empty((n, nq))
-    U = np.zeros((n, nq))
-    A = np.zeros((n, nq))
+    n, nq = len(times), len(names)
+    Q, U, A = np.empty((n, nq)), np.zeros((n, nq)), np.zeros((n, nq))
     col = {c: j for j, c in enumerate(found)}
     defaulted = []
     for k, c in enumerate(model.skeleton.coordinates):
@@ -294,14 +309,13 @@ def motion_from_table(model, table: Table, lowpass_hz: float | None = None,
         else:
             Q[:, k] = c.default_value
             defaulted.append(c.name)
-    if dependent == "couplers" and dep:
+    dep = {c.dependent for c in model.skeleton.couplers}
+    if couplers and dep:
         ind = [names.index(c) for c in model.independent_coordinates]
-        F = model.functions.coupling.map(n)
-        r = F(Q[:, ind].T, U[:, ind].T, A[:, ind].T)
+        r = model.functions.coupling.map(n)(Q[:, ind].T, U[:, ind].T, A[:, ind].T)
         Q, U, A = (np.array(x).T for x in r[:3])
         defaulted = [c for c in defaulted if c not in dep]
-    return Motion(times, tuple(names), Q, U, A, tuple(defaulted), lowpass_hz, dependent,
-                  smoothing)
+    return Q, U, A, defaulted
 
 
 def _spline_set(t: np.ndarray, D: np.ndarray, smoothing: str) -> list[GCVSpline]:

@@ -176,9 +176,11 @@ class atomic_path:
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb):
-        if exc_type is None:
-            os.replace(self.tmp, self.path)
-        else:
+        try:
+            if exc_type is None:
+                os.replace(self.tmp, self.path)
+        finally:
+            # On any failure (the write or the rename itself) no temporary is left.
             try:
                 self.tmp.unlink()
             except FileNotFoundError:
