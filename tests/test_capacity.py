@@ -612,3 +612,169 @@ def test_committed_main_job_flags_are_the_criterion_choice():
     assert {"knee_rotation_r", "knee_rotation_l"} <= set(flagged)
     assert flagged["knee_rotation_r"]["criterion_choice"]["times"] == pytest.approx([0.6933],
                                                                                     abs=1e-3)
+
+
+# -- the stacked (block-diagonal) LPs against one LP per solve ------------------------------
+# joint_capacity_of solves the least-reserve LPs of all frames, and the envelope's 2k LPs
+# of several frames, as single block-diagonal HiGHS calls restricted to each coordinate's
+# component. The reference below is the implementation it replaced: one dense
+# scipy.optimize.linprog call (HiGHS with its defaults, presolve included) per LP, over
+# all actuated coordinates. Tolerances: HiGHS' primal and dual feasibility tolerances are
+# 1e-7 on the LPs' rows, which are scaled to the flag measure s = max(|tau|, RMS tau)
+# (entries of order 1); an optimum value, moved by the row violations times the LP's
+# multipliers (of order 1), and scaled back to N m is therefore good to a few 1e-7 s:
+# 1e-6 s is asserted. Measured: 3.4e-7 s at one random frame (HiGHS without presolve
+# stops within its tolerance there, the reference with presolve exactly), otherwise
+# <= 2e-13 s; 3e-12 s on the Gait2392 frames.
+def _reference_lp(c, **kw):
+    res = linprog(c, method="highs", **kw)
+    assert res.status == 0, res.message
+    return res
+
+
+def _reference_joint_capacity(A, n_muscles, lb, ub, tau, b, threshold=0.05):
+    """(reserve, max_positive, max_negative) (N, k), one linprog call per LP."""
+    A = np.asarray(A, float)
+    N, m = A.shape[0], int(n_muscles)
+    cols = cp._actuated(A, m)
+    k = len(cols)
+    tau = np.asarray(tau, float)
+    req, pas = tau[:, cols], (tau - np.asarray(b, float))[:, cols]
+    s = _scale(req)
+    lo_b = np.broadcast_to(np.asarray(lb, float)[..., :m], (N, m))
+    hi_b = np.broadcast_to(np.asarray(ub, float)[..., :m], (N, m))
+    out = np.zeros((3, N, k))
+    I = np.eye(k)
+    for n in range(N):
+        Am = A[n][cols][:, :m]
+        M, bs, box = Am / s[n][:, None], (req[n] - pas[n]) / s[n], list(zip(lo_b[n], hi_b[n]))
+        A0 = np.hstack([M, I, -I])
+        x = _reference_lp(np.r_[np.zeros(m), np.ones(2 * k)], A_eq=A0, b_eq=bs,
+                          bounds=box + [(0, None)] * (2 * k)).x
+        a = x[:m]
+        if np.abs(x[m:m + k] - x[m + k:]).max() > threshold:
+            c1 = np.r_[np.zeros(m + 2 * k), np.ones(k)]
+            A1 = np.hstack([A0, np.zeros((k, k))])
+            U1 = np.hstack([np.zeros((k, m)), I, I, -I])
+            bnd = box + [(0, None)] * (3 * k)
+            f1 = _reference_lp(c1, A_eq=A1, b_eq=bs, A_ub=U1, b_ub=np.full(k, threshold),
+                               bounds=bnd).fun
+            a = _reference_lp(np.r_[np.zeros(m), np.ones(2 * k), np.zeros(k)], A_eq=A1,
+                              b_eq=bs, A_ub=np.vstack([U1, c1]),
+                              b_ub=np.r_[np.full(k, threshold), f1 + 1e-9],
+                              bounds=bnd).x[:m]
+        a = np.clip(a, lo_b[n], hi_b[n])
+        target = M @ a
+        out[0, n] = req[n] - pas[n] - Am @ a
+        for j in range(k):
+            rest = np.arange(k) != j
+            kw = dict(A_eq=M[rest], b_eq=target[rest]) if k > 1 else {}
+            out[1, n, j] = pas[n, j] - _reference_lp(-M[j], bounds=box, **kw).fun * s[n, j]
+            out[2, n, j] = pas[n, j] + _reference_lp(M[j], bounds=box, **kw).fun * s[n, j]
+    return out
+
+
+def _assert_matches_reference(jc, ref):
+    """The joint capacity's reserve and envelope against the one-LP-per-solve values,
+    to 1e-6 of the flag measure (see the section's comment)."""
+    tol = 1e-6 * jc.scale
+    for name, r in zip(("reserve", "max_positive", "max_negative"), ref):
+        d = np.abs(getattr(jc, name) - r)
+        assert np.all(d <= tol), (name, float((d / jc.scale).max()))
+
+
+def _random_frames(rng, N, sizes, muscles_per_block, coupled=True, graded=True):
+    """N frames of independent blocks (coordinates, muscles): random moment arms (N m per
+    unit activation, +-0.5-20, each muscle on 1-3 of its block's coordinates when
+    coupled, on exactly one otherwise; every coordinate actuated), a_min 0.01, one reserve per coordinate, required
+    moments growing over the frames from well inside the muscles' reach to partly beyond
+    it (``graded``; otherwise up to 0.8 of it on every coordinate, mostly beyond it
+    jointly), a random passive moment."""
+    k, m = sum(sizes), sum(muscles_per_block)
+    A = np.zeros((N, k, m + k))
+    r0 = c0 = 0
+    for nk, nm in zip(sizes, muscles_per_block):
+        for i in range(nm):
+            # coordinate i % nk (each coordinate actuated), coupled: and 0-2 others
+            others = rng.permutation(np.delete(np.arange(nk), i % nk))
+            span = np.r_[i % nk, others[:rng.integers(0, 3) if coupled else 0]]
+            arm = rng.uniform(0.5, 20.0, (N, span.size)) * rng.choice([-1, 1], span.size)
+            A[:, r0 + span, c0 + i] = arm
+        r0, c0 = r0 + nk, c0 + nm
+    A[:, :, m:] = np.eye(k)
+    lb = np.r_[np.full(m, 0.01), np.full(k, -np.inf)]
+    ub = np.r_[np.ones(m), np.full(k, np.inf)]
+    span = np.abs(A[:, :, :m]).sum(axis=2)
+    reach = np.linspace(0.05, 0.8, N)[:, None] if graded else 0.8
+    tau = rng.uniform(-1.0, 1.0, (N, k)) * span * reach
+    b = tau - rng.uniform(-1.0, 1.0, (N, k))
+    return np.arange(N) * 0.01, [f"q{j}" for j in range(k)], A, m, lb, ub, tau, b
+
+
+def test_joint_lp_decoupled_envelope_is_the_closed_form():
+    """Each muscle on one coordinate: no coordinate's moment constrains another's, so
+    the conditional envelope is the isolated one, the closed form (passive moment plus
+    the sum over the coordinate's muscles of max / min of r F a at the box's ends), and
+    the least reserve is the required moment's distance from it. Random frames, several
+    coordinates; tolerance as the section's comment."""
+    rng = np.random.default_rng(15)
+    t, names, A, m, lb, ub, tau, b = _random_frames(rng, 9, [3, 2, 4], [7, 5, 9],
+                                                    coupled=False)
+    jc = cp.joint_capacity_of(t, names, A, m, lb, ub, tau, b)
+    Am = A[:, :, :m]
+    hi = (tau - b) + np.maximum(Am * lb[:m], Am * ub[:m]).sum(axis=2)
+    lo = (tau - b) + np.minimum(Am * lb[:m], Am * ub[:m]).sum(axis=2)
+    tol = 1e-6 * jc.scale
+    assert np.all(np.abs(jc.max_positive - hi) <= tol)
+    assert np.all(np.abs(jc.max_negative - lo) <= tol)
+    need = np.where(tau > hi, tau - hi, np.where(tau < lo, tau - lo, 0.0))
+    assert np.all(np.abs(jc.reserve - need) <= tol)
+    assert (need != 0).any() and (need == 0).any()        # both kinds of frame occur
+
+
+@pytest.mark.parametrize("seed, graded", [(0, True), (1, True), (2, True), (0, False),
+                                          (1, False)])
+def test_joint_lp_stacked_equals_one_lp_per_solve_random(seed, graded):
+    """Random coupled frames of three independent 'limbs' (the components the envelope
+    is restricted to), some beyond the muscles (the lexicographic re-solve), more
+    frames than one envelope stack: the same reserves and envelopes as one linprog call
+    per LP over all coordinates, and the identities of the envelope (distance =
+    reserve, inside the isolated envelope)."""
+    rng = np.random.default_rng(seed)
+    t, names, A, m, lb, ub, tau, b = _random_frames(rng, 11, [4, 3, 1], [9, 6, 2],
+                                                    graded=graded)
+    jc = cp.joint_capacity_of(t, names, A, m, lb, ub, tau, b)
+    ref = _reference_joint_capacity(A, m, lb, ub, tau, b)
+    assert (np.abs(ref[0]) > 0.05 * jc.scale).any()       # the re-solve is exercised
+    _assert_matches_reference(jc, ref)
+    np.testing.assert_allclose(jc.distance(), np.abs(jc.reserve), rtol=0,
+                               atol=1e-6 * jc.scale.max())
+    cap = cp.capacity_of(t, names, A, m, lb, ub, tau, b)
+    assert np.all(jc.max_positive <= cap.max_positive + 1e-6 * jc.scale)
+    assert np.all(jc.max_negative >= cap.max_negative - 1e-6 * jc.scale)
+
+
+def test_joint_lp_stacked_equals_one_lp_per_solve_gait2392(gait):
+    """Gait2392 subject01 (physiological mode, 17 actuated coordinates in three
+    components: the legs and the lumbar joint): the joint capacity equals one linprog
+    call per LP."""
+    sf = gait["sf"]
+    fr = sf.frames
+    jc = cp.joint_capacity_from_frames(sf)
+    ref = _reference_joint_capacity(fr.A, fr.n_muscles, fr.lb, fr.ub, sf.tau, fr.b)
+    assert len(jc.coordinates) == 17
+    _assert_matches_reference(jc, ref)
+
+
+def test_joint_lp_failure_names_its_frame():
+    """An LP HiGHS cannot solve (an unbounded activation at the third frame: its
+    envelope is unbounded) is a SolveError at that frame's time, although the frames
+    are solved stacked."""
+    from swimopt.core.errors import SolveError
+
+    rng = np.random.default_rng(3)
+    t, names, A, m, lb, ub, tau, b = _random_frames(rng, 6, [3], [6])
+    lb, ub = np.tile(lb, (6, 1)), np.tile(ub, (6, 1))
+    ub[2, 0] = np.inf
+    with pytest.raises(SolveError, match=r"t = 0\.02 s"):
+        cp.joint_capacity_of(t, names, A, m, lb, ub, tau, b)

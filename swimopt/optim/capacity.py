@@ -50,7 +50,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from scipy import sparse
 from scipy.optimize import linprog
+from scipy.sparse.csgraph import connected_components
 
 from ..core.errors import ConfigError, SolveError
 from ..model.model import BodyLoad, Model
@@ -243,8 +245,14 @@ class JointCapacity:
                 "beyond_capacity": out}
 
 
+#: HiGHS (scipy.optimize.linprog) options of the capacity LPs. No presolve: each LP is
+#: a stack of small independent blocks, which presolve cannot shrink and only delays
+#: (measured with it: 1.3-1.5x the time on the Gait2392 and swimmer frames).
+_HIGHS = {"presolve": False}
+
+
 def _linprog(c, where: str, **kw):
-    res = linprog(c, method="highs", **kw)
+    res = linprog(c, method="highs", options=_HIGHS, **kw)
     if res.status != 0:
         raise SolveError(f"the muscle-capacity LP failed: {res.message}", where=where,
                          hint="the frame's moment arms and activation bounds must be "
@@ -252,46 +260,149 @@ def _linprog(c, where: str, **kw):
     return res
 
 
-def _joint_frame(Am: np.ndarray, b: np.ndarray, s: np.ndarray, lo: np.ndarray,
-                 hi: np.ndarray, threshold: float, where: str):
-    """One frame of :func:`joint_capacity_of`: the activations a* (m,) of the
-    lexicographic LP and the conditional envelope's muscle-moment extremes (k,), (k,)."""
-    k, m = Am.shape
-    M = Am / s[:, None]                              # rows scaled to the flag measure
-    bs = b / s
-    box = list(zip(lo, hi))
+def _block_diagonal(M: np.ndarray) -> sparse.csc_array:
+    """(F k, F m) sparse block-diagonal matrix of the F blocks M (F, k, m)."""
+    F, k, m = M.shape
+    n, i, c = np.nonzero(M)
+    return sparse.csc_array((M[n, i, c], (n * k + i, n * m + c)), shape=(F * k, F * m))
+
+
+def _where(time: np.ndarray) -> str:
+    return (f"t = {time[0]:.6g} s" if time.size == 1 else
+            f"t = {time[0]:.6g}-{time[-1]:.6g} s")
+
+
+def _least_reserve(M: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                   threshold: float, where: str) -> np.ndarray:
+    """The activations a* (F, m) of :func:`joint_capacity_of`'s least-reserve LP (and,
+    where a reserve exceeds ``threshold``, its lexicographic re-solve) at F frames.
+
+    M (F, k, m) and b (F, k) are scaled to the flag measure (rows divided by the scale).
+    The frames' LPs share no variable, so they are solved as one block-diagonal LP
+    (variables ordered a, r+, r-, e over all frames): its optimum is every frame's own
+    optimum, to HiGHS's tolerances, which hold per row and column, i.e. per frame.
+    """
+    F, k, m = M.shape
+    Fk = F * k
+    I = sparse.eye_array(Fk, format="csc")
+    zero = np.zeros(F * m)
+    free = np.full(2 * Fk, np.inf)
     # min sum |r~|, r~ = r+ - r- (reserve / scale): the muscles alone iff 0
-    I = np.eye(k)
-    c0 = np.r_[np.zeros(m), np.ones(2 * k)]
-    A0 = np.hstack([M, I, -I])
-    res = _linprog(c0, where, A_eq=A0, b_eq=bs, bounds=box + [(0, None)] * (2 * k))
-    a = res.x[:m]
-    if np.abs(res.x[m:m + k] - res.x[m + k:]).max(initial=0.0) > threshold:
+    A0 = sparse.hstack([_block_diagonal(M), I, -I], format="csc")
+    bounds0 = np.c_[np.r_[lo.ravel(), np.zeros(2 * Fk)], np.r_[hi.ravel(), free]]
+    x = _linprog(np.r_[zero, np.ones(2 * Fk)], where, A_eq=A0, b_eq=b.ravel(),
+                 bounds=bounds0).x
+    a = x[:F * m].reshape(F, m)
+    r = (x[F * m:F * m + Fk] - x[F * m + Fk:]).reshape(F, k)
+    hard = np.flatnonzero(np.abs(r).max(axis=1, initial=0.0) > threshold)
+    if hard.size:
         # some reserve above the threshold: first minimise the reserve *beyond* the
         # threshold, e >= |r~| - threshold, so a frame is called beyond capacity only
         # if no allocation keeps every reserve within it; then, at that excess, the
         # least total reserve (lexicographic, two LPs)
-        c1 = np.r_[np.zeros(m + 2 * k), np.ones(k)]
-        A1_eq = np.hstack([A0, np.zeros((k, k))])
-        A1_ub = np.hstack([np.zeros((k, m)), I, I, -I])
-        bnd = box + [(0, None)] * (3 * k)
-        r1 = _linprog(c1, where, A_eq=A1_eq, b_eq=bs, A_ub=A1_ub,
-                      b_ub=np.full(k, threshold), bounds=bnd)
-        c2 = np.r_[np.zeros(m), np.ones(2 * k), np.zeros(k)]
-        A2_ub = np.vstack([A1_ub, c1])
-        b2_ub = np.r_[np.full(k, threshold), r1.fun + 1e-9]
-        a = _linprog(c2, where, A_eq=A1_eq, b_eq=bs, A_ub=A2_ub, b_ub=b2_ub,
-                     bounds=bnd).x[:m]
-    a = np.clip(a, lo, hi)
-    target = M @ a                                    # the others' muscle moments
-    top, bot = np.empty(k), np.empty(k)
-    for j in range(k):
-        rest = np.arange(k) != j
-        kw = dict(A_eq=M[rest], b_eq=target[rest], bounds=box) if k > 1 else \
-            dict(bounds=box)
-        top[j] = -_linprog(-M[j], where, **kw).fun * s[j]
-        bot[j] = _linprog(M[j], where, **kw).fun * s[j]
-    return a, top, bot
+        H = hard.size
+        Hk = H * k
+        I = sparse.eye_array(Hk, format="csc")
+        Z = sparse.csc_array((Hk, Hk))
+        A1_eq = sparse.hstack([_block_diagonal(M[hard]), I, -I, Z], format="csc")
+        A1_ub = sparse.hstack([sparse.csc_array((Hk, H * m)), I, I, -I], format="csc")
+        bounds1 = np.c_[np.r_[lo[hard].ravel(), np.zeros(3 * Hk)],
+                        np.r_[hi[hard].ravel(), np.full(3 * Hk, np.inf)]]
+        b1 = b[hard].ravel()
+        c1 = np.r_[np.zeros(H * m + 2 * Hk), np.ones(Hk)]
+        e = _linprog(c1, where, A_eq=A1_eq, b_eq=b1, A_ub=A1_ub,
+                     b_ub=np.full(Hk, threshold), bounds=bounds1).x[H * m + 2 * Hk:]
+        # each frame's least excess, the block's own optimum
+        excess = e.reshape(H, k).sum(axis=1)
+        per_frame = sparse.kron(sparse.eye_array(H), np.ones((1, k)), format="csc")
+        A2_ub = sparse.vstack([A1_ub, sparse.hstack(
+            [sparse.csc_array((H, H * m + 2 * Hk)), per_frame])], format="csc")
+        b2_ub = np.r_[np.full(Hk, threshold), excess + 1e-9]
+        c2 = np.r_[np.zeros(H * m), np.ones(2 * Hk), np.zeros(Hk)]
+        a[hard] = _linprog(c2, where, A_eq=A1_eq, b_eq=b1, A_ub=A2_ub, b_ub=b2_ub,
+                           bounds=bounds1).x[:H * m].reshape(H, m)
+    return np.clip(a, lo, hi)
+
+
+class _Envelope:
+    """The conditional envelope's LPs of :func:`joint_capacity_of` as block-diagonal
+    LPs: per frame one block per coordinate j and sense (max, min), ``M_j a`` over the
+    box subject to ``M_i a = target_i`` for the other coordinates i of j's component.
+
+    The components are those of the coordinates linked by a muscle acting on both (at
+    any frame): a muscle of another component has no moment on j and its rows involve
+    none of j's muscles, so leaving them out (the activations a* satisfy them) changes
+    neither the optimum nor its value. The blocks share no variable, so the stacked LP's
+    optimum is every block's own optimum (HiGHS's tolerances hold per row and column,
+    i.e. per block).
+    """
+
+    def __init__(self, M: np.ndarray):
+        _, k, m = M.shape
+        on = (M != 0).any(axis=0)                                    # (k, m)
+        link = on.astype(float) @ on.T.astype(float)
+        _, comp = connected_components(sparse.csr_array(link), directed=False)
+        # per block (j, sense), in one frame's stack: its rows (coordinates R), columns
+        # (muscles C), objective (flat indices of M_j's entries, signed) and the
+        # entries of M[R][:, C] (flat indices into M, row and column in the stack)
+        rows, cols, obj, sign, ent_i, ent_r, ent_c = [], [], [], [], [], [], []
+        nr = nc = 0
+        for j in range(k):
+            R = np.flatnonzero((comp == comp[j]) & (np.arange(k) != j))
+            C = np.flatnonzero(on[comp == comp[j]].any(axis=0))
+            for sense in (-1.0, 1.0):                    # max M_j a = -min -M_j a; min
+                rows.append(R)
+                cols.append(C)
+                obj.append(j * m + C)
+                sign.append(np.full(C.size, sense))
+                ent_i.append((R[:, None] * m + C[None, :]).ravel())
+                ent_r.append(np.repeat(nr + np.arange(R.size), C.size))
+                ent_c.append(np.tile(nc + np.arange(C.size), R.size))
+                nr += R.size
+                nc += C.size
+        self.shape = (nr, nc)                                        # one frame's
+        self.rows, self.cols = np.concatenate(rows), np.concatenate(cols)
+        self.obj, self.sign = np.concatenate(obj), np.concatenate(sign)
+        self.starts = np.cumsum([0] + [C.size for C in cols])[:-1]
+        self.ent_i, self.ent_r = np.concatenate(ent_i), np.concatenate(ent_r)
+        self.ent_c = np.concatenate(ent_c)
+        self.k, self.m = k, m
+
+    def solve(self, M: np.ndarray, target: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+              where: str) -> tuple[np.ndarray, np.ndarray]:
+        """Max and min (F, k) of ``M_j a`` at F frames (M (F, k, m), target (F, k))."""
+        F = M.shape[0]
+        nr, nc = self.shape
+        flat = M.reshape(F, -1)
+        val = flat[:, self.ent_i]
+        keep = val != 0
+        f = np.arange(F)[:, None]
+        A = sparse.csc_array((val[keep], ((f * nr + self.ent_r)[keep],
+                                          (f * nc + self.ent_c)[keep])),
+                             shape=(F * nr, F * nc))
+        c = (self.sign * flat[:, self.obj]).ravel()
+        bounds = np.c_[lo[:, self.cols].ravel(), hi[:, self.cols].ravel()]
+        x = _linprog(c, where, A_eq=A, b_eq=target[:, self.rows].ravel(),
+                     bounds=bounds).x
+        v = np.add.reduceat((c * x).reshape(F, nc), self.starts, axis=1)
+        v = v.reshape(F, self.k, 2)
+        return -v[:, :, 0], v[:, :, 1]
+
+
+#: Frames per envelope LP (measured fastest; larger stacks cost more per simplex
+#: iteration than they save in per-call overhead).
+_ENVELOPE_FRAMES = 4
+
+
+def _located(solve, start: int, stop: int):
+    """``solve(slice(start, stop))``; when that stacked LP fails, the frames one at a
+    time, so the error names the first failing frame's time."""
+    try:
+        return solve(slice(start, stop))
+    except SolveError:
+        for n in range(start, stop):
+            solve(slice(n, n + 1))
+        raise
 
 
 def joint_capacity_of(time, coordinates: Sequence[str], A: np.ndarray, n_muscles: int,
@@ -321,6 +432,14 @@ def joint_capacity_of(time, coordinates: Sequence[str], A: np.ndarray, n_muscles
     objective is strictly increasing in each |r_j|, any activation giving coordinate j
     a moment nearer its requirement while the others keep theirs would improve the
     optimum: the required moment's distance from that envelope is |r_j| exactly.
+
+    The LPs of different frames (and the envelope's 2k LPs of a frame) share no
+    variable, so they are stacked into block-diagonal LPs, one HiGHS call for the
+    least-reserve LPs of all frames (and one per lexicographic stage) and one per
+    few frames for the envelopes (:class:`_Envelope`), which is what makes this fast:
+    a single small LP costs HiGHS far less than scipy's per-call set-up. The optimum of
+    a stack is each block's own optimum; the envelope is unique in value even where
+    its optimal activations are not.
     """
     A = np.asarray(A, float)
     N, m = A.shape[0], int(n_muscles)
@@ -330,17 +449,27 @@ def joint_capacity_of(time, coordinates: Sequence[str], A: np.ndarray, n_muscles
     req = tau[:, cols]
     pas = (tau - np.asarray(b, float))[:, cols]
     s = reserve_scale(req) if k else np.zeros((N, 0))
-    lo_b, hi_b = _bound(lb, N, m), _bound(ub, N, m)
+    lo, hi = _bound(lb, N, m), _bound(ub, N, m)
     time = np.asarray(time, float)
+    th = float(threshold)
     res, top, bot = np.zeros((N, k)), np.zeros((N, k)), np.zeros((N, k))
-    for n in range(N if k else 0):
-        Am = A[n][cols][:, :m]
-        a, t_, b_ = _joint_frame(Am, req[n] - pas[n], s[n], lo_b[n], hi_b[n],
-                                 float(threshold), f"t = {time[n]:.6g} s")
-        res[n] = req[n] - pas[n] - Am @ a
-        top[n], bot[n] = pas[n] + t_, pas[n] + b_
+    if k and N:
+        Am = A[:, cols, :m]
+        M = Am / s[:, :, None]                       # rows scaled to the flag measure
+        bs = (req - pas) / s
+        a = _located(lambda f: _least_reserve(M[f], bs[f], lo[f], hi[f], th,
+                                              _where(time[f])), 0, N)
+        res = req - pas - np.einsum("nkm,nm->nk", Am, a)
+        target = np.einsum("nkm,nm->nk", M, a)       # the others' muscle moments
+        env = _Envelope(M)
+        for n0 in range(0, N, _ENVELOPE_FRAMES):
+            n1 = min(N, n0 + _ENVELOPE_FRAMES)
+            t_, b_ = _located(lambda f: env.solve(M[f], target[f], lo[f], hi[f],
+                                                  _where(time[f])), n0, n1)
+            top[n0:n1] = pas[n0:n1] + t_ * s[n0:n1]
+            bot[n0:n1] = pas[n0:n1] + b_ * s[n0:n1]
     return JointCapacity(time, tuple(coordinates[j] for j in cols), tuple(cols), req, res,
-                         s, float(threshold), top, bot)
+                         s, th, top, bot)
 
 
 def joint_capacity_from_frames(sf, threshold: float = RESERVE_THRESHOLD) -> JointCapacity:
