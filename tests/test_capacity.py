@@ -647,7 +647,8 @@ def _reference_joint_capacity(A, n_muscles, lb, ub, tau, b, threshold=0.05):
     I = np.eye(k)
     for n in range(N):
         Am = A[n][cols][:, :m]
-        M, bs, box = Am / s[n][:, None], (req[n] - pas[n]) / s[n], list(zip(lo_b[n], hi_b[n]))
+        M, bs = Am / s[n][:, None], (req[n] - pas[n]) / s[n]
+        box = list(zip(lo_b[n], hi_b[n]))
         A0 = np.hstack([M, I, -I])
         x = _reference_lp(np.r_[np.zeros(m), np.ones(2 * k)], A_eq=A0, b_eq=bs,
                           bounds=box + [(0, None)] * (2 * k)).x
@@ -686,10 +687,10 @@ def _assert_matches_reference(jc, ref):
 def _random_frames(rng, N, sizes, muscles_per_block, coupled=True, graded=True):
     """N frames of independent blocks (coordinates, muscles): random moment arms (N m per
     unit activation, +-0.5-20, each muscle on 1-3 of its block's coordinates when
-    coupled, on exactly one otherwise; every coordinate actuated), a_min 0.01, one reserve per coordinate, required
-    moments growing over the frames from well inside the muscles' reach to partly beyond
-    it (``graded``; otherwise up to 0.8 of it on every coordinate, mostly beyond it
-    jointly), a random passive moment."""
+    coupled, on exactly one otherwise; every coordinate actuated), a_min 0.01, one
+    reserve per coordinate, required moments growing over the frames from well inside
+    the muscles' reach to partly beyond it (``graded``; otherwise up to 0.8 of it on
+    every coordinate, mostly beyond it jointly), a random passive moment."""
     k, m = sum(sizes), sum(muscles_per_block)
     A = np.zeros((N, k, m + k))
     r0 = c0 = 0
