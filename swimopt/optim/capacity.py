@@ -389,8 +389,9 @@ class _Envelope:
         return -v[:, :, 0], v[:, :, 1]
 
 
-#: Frames per envelope LP (measured fastest; larger stacks cost more per simplex
-#: iteration than they save in per-call overhead).
+#: Frames per stacked LP, least reserve and envelope (measured fastest; larger stacks
+#: cost more per simplex iteration than they save in per-call overhead).
+_LEAST_RESERVE_FRAMES = 64
 _ENVELOPE_FRAMES = 4
 
 
@@ -435,8 +436,8 @@ def joint_capacity_of(time, coordinates: Sequence[str], A: np.ndarray, n_muscles
 
     The LPs of different frames (and the envelope's 2k LPs of a frame) share no
     variable, so they are stacked into block-diagonal LPs, one HiGHS call for the
-    least-reserve LPs of all frames (and one per lexicographic stage) and one per
-    few frames for the envelopes (:class:`_Envelope`), which is what makes this fast:
+    least-reserve LPs of up to 64 frames (and one per lexicographic stage) and one per
+    4 frames for the envelopes (:class:`_Envelope`), which is what makes this fast:
     a single small LP costs HiGHS far less than scipy's per-call set-up. The optimum of
     a stack is each block's own optimum; the envelope is unique in value even where
     its optimal activations are not.
@@ -457,8 +458,11 @@ def joint_capacity_of(time, coordinates: Sequence[str], A: np.ndarray, n_muscles
         Am = A[:, cols, :m]
         M = Am / s[:, :, None]                       # rows scaled to the flag measure
         bs = (req - pas) / s
-        a = _located(lambda f: _least_reserve(M[f], bs[f], lo[f], hi[f], th,
-                                              _where(time[f])), 0, N)
+        a = np.empty((N, m))
+        for n0 in range(0, N, _LEAST_RESERVE_FRAMES):
+            n1 = min(N, n0 + _LEAST_RESERVE_FRAMES)
+            a[n0:n1] = _located(lambda f: _least_reserve(M[f], bs[f], lo[f], hi[f], th,
+                                                         _where(time[f])), n0, n1)
         res = req - pas - np.einsum("nkm,nm->nk", Am, a)
         target = np.einsum("nkm,nm->nk", M, a)       # the others' muscle moments
         env = _Envelope(M)
