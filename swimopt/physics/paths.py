@@ -727,15 +727,15 @@ def _cylinder_kernel(p1, p2, radius, length, axis, sign, single, n_adjust):
     """WrapCylinder::wrapLine on points p1, p2 in the cylinder frame.
 
     Returns (code, r1, r2, arc length, adjustment-unfinished flag)."""
-    R = float(radius)
+    R = radius
     r_sq = R * R
     dn = ca.DM([0.0, 0.0, 1.0])
     d1 = p1[0] ** 2 + p1[1] ** 2
     d2 = p2[0] ** 2 + p2[1] ** 2
     inside = ca.logic_or(d1 < r_sq, d2 < r_sq)
 
-    c0 = ca.DM([0.0, 0.0, -0.5 * length])
-    c1 = ca.DM([0.0, 0.0, 0.5 * length])
+    c0 = ca.vertcat(0.0, 0.0, -0.5 * length)
+    c1 = ca.vertcat(0.0, 0.0, 0.5 * length)
     near12, t12, near00, _ = _intersect_lines(p1, p2, c0, c1)
     dd = near12 - near00
     hit = ca.logic_and(_dot(dd, dd) < r_sq, ca.logic_and(t12 > 0.0, t12 < 1.0))
@@ -1393,6 +1393,28 @@ def _forward_adjoint(name, ins, outs, in_names, out_names) -> ca.Function:
                        [f"adj_{n}" for n in in_names], {"never_inline": True})
 
 
+#: The cylinder kernels with radius and length as inputs, one per (axis, sign, single,
+#: n_adjust): building the unrolled adjustment in Python costs ~0.4 s per kernel, and a
+#: model's cylinders share a few of these shapes (the swimmer: 42 kernels, 16 of them
+#: unrolled). Evaluated on a cylinder's constants, the graph folds back to the
+#: cylinder's own kernel (casadi folds operations on constants as it builds them).
+_GENERIC_CYLINDERS: dict = {}
+
+
+def _generic_cylinder_kernel(axis, sign, single: bool, n_adjust: int) -> ca.Function:
+    """(p1, p2, radius, length) -> (code, r1, r2, L, unfinished), :func:`_cylinder_kernel`
+    with the cylinder's dimensions as inputs."""
+    key = (axis, sign, bool(single), int(n_adjust))
+    if key not in _GENERIC_CYLINDERS:
+        a, b = ca.SX.sym("p1", 3), ca.SX.sym("p2", 3)
+        R, length = ca.SX.sym("radius"), ca.SX.sym("length")
+        outs = _cylinder_kernel(a, b, R, length, axis, sign, single, n_adjust)
+        _GENERIC_CYLINDERS[key] = ca.Function(
+            "wrap_cylinder_kernel", [a, b, R, length], list(outs),
+            ["p1", "p2", "radius", "length"], ["code", "r1", "r2", "arc_length", "unfinished"])
+    return _GENERIC_CYLINDERS[key]
+
+
 def _kernel(obj: WrapObject, wrap: PathWrap, single: bool, n_adjust: int, cache: dict):
     """Named casadi Function (p1, p2 in the wrap frame) -> (code, r1, r2, L, unfinished)."""
     key = (id(obj), wrap.method, single, n_adjust)
@@ -1414,8 +1436,8 @@ def _kernel(obj: WrapObject, wrap: PathWrap, single: bool, n_adjust: int, cache:
     a = ca.SX.sym("p1", 3)
     b = ca.SX.sym("p2", 3)
     if isinstance(obj, WrapCylinder):
-        code, r1, r2, L, unf = _cylinder_kernel(a, b, obj.radius, obj.length, axis, sign,
-                                                single, n_adjust)
+        code, r1, r2, L, unf = _generic_cylinder_kernel(axis, sign, single, n_adjust)(
+            a, b, float(obj.radius), float(obj.length))
     elif isinstance(obj, WrapSphere):
         code, r1, r2, L = _sphere_kernel(a, b, obj.radius, axis, sign)
         unf = ca.SX(0)
