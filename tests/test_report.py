@@ -274,3 +274,145 @@ def test_reserve_flags_say_their_kind(tmp_path):
                  "hip_flexion_r (criterion&#x27;s choice 1 frames, 0.80–0.80 s, reserve up "
                  "to 0.8 N m)", "given the other joints"):
         assert text in html, text
+
+
+# -- figure rendering: the tight box, parallel rendering ---------------------------------
+import io  # noqa: E402
+import os  # noqa: E402
+import time  # noqa: E402
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.image as mimage  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.artist import Artist  # noqa: E402
+
+from swimopt.results import report as report_mod  # noqa: E402
+from swimopt.results.report import Figures  # noqa: E402
+
+needs_fork = pytest.mark.skipif(not report_mod._CAN_FORK, reason="forked rendering: Linux")
+
+
+def _overflowing_figure(seed=0):
+    """Labels reaching outside the canvas (long rotated ticks, a y label at the edge)."""
+    fig, ax = plt.subplots(figsize=(4.0, 2.5))
+    x = np.arange(12)
+    ax.bar(x, np.random.default_rng(seed).random(12))
+    ax.set_xticks(x, [f"a rather long muscle name {i}" for i in x], rotation=90)
+    ax.set_ylabel("peak activation")
+    ax.legend(["bars"], loc="best")
+    return fig
+
+
+def test_figure_files_have_matplotlibs_tight_box(tmp_path):
+    """The PNG equals matplotlib's own savefig(bbox_inches="tight") at the same dpi
+    (pixel for pixel: the same box, one drawing); the SVG spans the same box."""
+    figs = Figures(tmp_path)
+    html = figs.add(_overflowing_figure(), "t", "caption")
+    ref = _overflowing_figure()
+    buf = io.BytesIO()
+    ref.savefig(buf, format="png", dpi=report_mod._PNG_DPI, bbox_inches="tight")
+    plt.close(ref)
+    buf.seek(0)
+    a, b = mimage.imread(tmp_path / "t.png"), mimage.imread(buf)
+    assert a.shape == b.shape and np.array_equal(a, b)
+    # the overflowing labels are inside: the box is larger than the 4 x 2.5 in canvas
+    assert a.shape[0] > 2.5 * report_mod._PNG_DPI
+    head = html[html.find("<svg"):html.find(">", html.find("<svg"))]
+    w_pt, h_pt = (float(head.split(f'{k}="')[1].split("pt")[0]) for k in ("width", "height"))
+    # points -> pixels at the PNG's dpi; the PNG rounds the box out to whole pixels
+    assert w_pt * report_mod._PNG_DPI / 72 == pytest.approx(a.shape[1], abs=1.0)
+    assert h_pt * report_mod._PNG_DPI / 72 == pytest.approx(a.shape[0], abs=1.0)
+    assert "<figcaption>caption</figcaption>" in html
+    assert "<dc:date>" not in (tmp_path / "t.svg").read_text()   # reproducible
+
+
+@needs_fork
+def test_parallel_rendering_equals_serial(tmp_path):
+    """Forked rendering (jobs=2 and 3) writes the same report and figure files, byte for
+    byte, as rendering in this process (jobs=1)."""
+    h5 = _so_result(tmp_path, cases=("squared", "minmax", "third"))
+    dyn = [_dynamic_result(tmp_path, "kick_tracking", "kick_tracking", 2.0),
+           _dynamic_result(tmp_path, "kick_predictive", "predictive_kick", 0.5)]
+    outs = {}
+    for jobs in (1, 2, 3):
+        out = write_report([h5, *dyn], tmp_path / f"j{jobs}" / "report.html", jobs=jobs)
+        files = {p.name: p.read_bytes() for p in (out.parent / "figures").iterdir()}
+        outs[jobs] = (out.read_bytes(), files)
+    html, files = outs[1]
+    assert len(files) >= 2 * 9 and b"\x00" not in html
+    assert not [n for n in files if ".tmp-" in n]
+    for jobs in (2, 3):
+        assert outs[jobs][0] == html
+        assert outs[jobs][1] == files
+    # every figure is inline once
+    text = html.decode()
+    assert text.count("<svg") == len(files) // 2
+    # the clip paths (referenced by url(#id)) are unique across the inline SVGs
+    clip = [s.split('"')[0] for s in text.split('<clipPath id="')[1:]]
+    assert clip and len(set(clip)) == len(clip)
+
+
+@needs_fork
+def test_parallel_figures_of_one_name_keep_the_serial_order(tmp_path):
+    """Two figures of one name: the file holds the later one (as when rendered in
+    order), each inline SVG its own figure."""
+    got = {}
+    for jobs in (1, 2):
+        figs = Figures(tmp_path / f"j{jobs}", jobs=jobs)
+        parts = [figs.add(_overflowing_figure(seed), "same", f"c{seed}") for seed in (0, 1)]
+        doc = figs.finish("".join(parts))
+        got[jobs] = (doc, (tmp_path / f"j{jobs}" / "same.png").read_bytes())
+    assert got[1] == got[2]
+    first, second = got[1][0].split("</figure>")[:2]
+    assert first.split("<svg")[1] != second.split("<svg")[1]
+
+
+class _ChildOnly(Artist):
+    """An artist that fails (or sleeps) when drawn in a process other than this one."""
+
+    def __init__(self, action):
+        super().__init__()
+        self.pid, self.action = os.getpid(), action
+
+    def draw(self, renderer):
+        if os.getpid() != self.pid:
+            if self.action == "fail":
+                raise RuntimeError("drawing failed in the child")
+            time.sleep(60)
+
+
+@needs_fork
+def test_failed_child_rendering_is_redone_here(tmp_path):
+    fig = _overflowing_figure()
+    fig.axes[0].add_artist(_ChildOnly("fail"))
+    figs = Figures(tmp_path, jobs=2)
+    doc = figs.finish(figs.add(fig, "t", "c"))
+    assert doc.startswith('<figure id="fig-t"><svg') and "\x00" not in doc
+    assert doc[doc.find("<svg"):doc.find("<figcaption>")] == \
+        (tmp_path / "t.svg").read_text()[(tmp_path / "t.svg").read_text().find("<svg"):]
+    assert (tmp_path / "t.png").exists()
+
+
+@needs_fork
+def test_abort_stops_the_children_and_leaves_no_temporaries(tmp_path):
+    """An error or a signal in the sections (write_report calls abort): the children
+    are stopped (SIGTERM, each unwinds its atomic writes) and waited for."""
+    figs = Figures(tmp_path, jobs=2)
+    numbers = []
+    for name in ("a", "b"):
+        fig = _overflowing_figure()
+        fig.axes[0].add_artist(_ChildOnly("sleep"))
+        numbers.append(fig.number)
+        figs.add(fig, name, "c")
+    pids = list(figs._running)
+    assert len(pids) == 2
+    t = time.perf_counter()
+    figs.abort()
+    assert time.perf_counter() - t < 30          # not the children's 60 s sleep
+    for pid in pids:
+        with pytest.raises(ChildProcessError):
+            os.waitpid(pid, os.WNOHANG)           # reaped: no zombie left
+    assert not figs._running and not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]
+    assert not set(numbers) & set(plt.get_fignums())   # the figures are closed

@@ -2,15 +2,21 @@
 
 ``write_report([solution.h5, ...], report.html)`` reads the results (schema in
 :mod:`swimopt.results.result`), renders each section whose series are present, embeds every figure
-as an inline SVG (and a PNG fallback) and also writes the figures to ``figures/`` beside the
+as an inline SVG and also writes the figures to ``figures/`` beside the
 report as PNG and SVG. Sections are small functions ``section(results, fig) -> html | None``
-listed in :data:`SECTIONS`; a section returns None when its data are absent.
+listed in :data:`SECTIONS`; a section returns None when its data are absent. The figures
+are rendered in forked child processes while the sections build the next ones when CPUs
+are idle (:class:`Figures`, :func:`report_jobs`); the report is the same either way.
 """
 from __future__ import annotations
 
 import html
 import io
 import json
+import os
+import re
+import signal
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -26,56 +32,160 @@ __all__ = ["write_report", "SECTIONS", "Figures"]
 
 @dataclass
 class Figures:
-    """Collects matplotlib figures: saves PNG + SVG files and returns inline HTML."""
+    """Collects matplotlib figures: saves PNG + SVG files and returns inline HTML.
+
+    With ``jobs`` > 1 (Linux only) each figure is rendered in a forked child process
+    while the sections go on building the next ones, at most ``jobs`` at a time; ``add``
+    then returns a placeholder for the inline SVG that :meth:`finish` replaces once the
+    children are done. The files and the HTML are the same as with ``jobs=1`` (every
+    rendering is deterministic, :func:`_render`); a child that fails is redone in this
+    process, so its error (if it is one) is raised here. :meth:`finish` (or
+    :meth:`abort` on an error) must end every use with ``jobs`` > 1.
+    """
 
     folder: Path
     names: list[str] = field(default_factory=list)
+    jobs: int = 1
+    # pid -> (index, name, figure) of the running children, oldest first
+    _running: dict = field(default_factory=dict, repr=False)
+    _svgs: dict = field(default_factory=dict, repr=False)    # index -> inline SVG
 
     def add(self, fig, name: str, caption: str) -> str:
-        import matplotlib.pyplot as plt
-
         self.folder.mkdir(parents=True, exist_ok=True)
-        base = self.folder / name
-        # One Agg rendering gives both the tight box and the PNG (cropped from it;
-        # savefig's bbox_inches="tight" lays the figure out again per call), one SVG
-        # rendering serves the file and the inline copy, and SVG text stays text
-        # instead of one path per glyph: ~4x less matplotlib time per figure.
-        fig.set_dpi(_PNG_DPI)
-        fig.canvas.draw()
-        renderer = fig.canvas.get_renderer()
-        bbox = fig.get_tightbbox(renderer).padded(plt.rcParams["savefig.pad_inches"])
-        with atomic_path(base.with_suffix(".png")) as tmp:
-            _write_png(fig, bbox, tmp)
-        buf = io.StringIO()
-        with plt.rc_context({"svg.fonttype": "none"}):
-            fig.savefig(buf, format="svg", bbox_inches=bbox)
-        plt.close(fig)
+        index = len(self.names)
         self.names.append(name)
-        svg = buf.getvalue()
-        with atomic_path(base.with_suffix(".svg")) as tmp:
-            tmp.write_text(svg, encoding="utf-8")
-        svg = svg[svg.find("<svg"):]          # drop the XML prolog inside HTML
+        if self.jobs > 1 and _CAN_FORK:
+            # one file per name: the later figure of a name is written last, as in
+            # the serial order
+            while any(n == name for _, n, _ in self._running.values()):
+                self._reap_oldest()
+            while len(self._running) >= self.jobs:
+                self._reap_oldest()
+            pid = os.fork()
+            if pid == 0:                                     # the child
+                code = 1
+                try:
+                    for sig in (signal.SIGINT, signal.SIGTERM):
+                        signal.signal(sig, _child_interrupted)
+                    _render(fig, self.folder / name, index)
+                    code = 0
+                finally:
+                    os._exit(code)   # never back into the caller's code, no atexit
+            self._running[pid] = (index, name, fig)
+            svg = _placeholder(index)
+        else:
+            svg = _inline(_render(fig, self.folder / name, index))
+            _close(fig)
         return (f'<figure id="fig-{html.escape(name)}">{svg}'
                 f"<figcaption>{html.escape(caption)}</figcaption></figure>")
 
+    def _reap_oldest(self) -> None:
+        """Wait for the oldest child; read its SVG, or render the figure here when the
+        child failed."""
+        pid = next(iter(self._running))
+        _, status = os.waitpid(pid, 0)
+        index, name, fig = self._running.pop(pid)
+        base = self.folder / name
+        if os.waitstatus_to_exitcode(status) == 0:
+            svg = base.with_suffix(".svg").read_text(encoding="utf-8")
+        else:
+            svg = _render(fig, base, index)
+        _close(fig)
+        self._svgs[index] = _inline(svg)
+
+    def finish(self, doc: str) -> str:
+        """Wait for the running renderings and put their SVGs into ``doc``."""
+        try:
+            while self._running:
+                self._reap_oldest()
+        except BaseException:
+            self.abort()
+            raise
+        if not self._svgs:
+            return doc
+        return _PLACEHOLDER.sub(lambda m: self._svgs.get(int(m.group(1)), m.group(0)), doc)
+
+    def abort(self) -> None:
+        """Stop and wait for the running children (each removes its temporary files)."""
+        for pid in self._running:
+            try:
+                os.kill(pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        for pid, (_, _, fig) in list(self._running.items()):
+            os.waitpid(pid, 0)
+            _close(fig)
+        self._running.clear()
+
 
 _PNG_DPI = 110
+# os.fork keeps the figures without pickling; on macOS forking after system frameworks
+# are loaded is unsafe, on Windows there is no fork
+_CAN_FORK = sys.platform.startswith("linux") and hasattr(os, "fork")
+_PLACEHOLDER = re.compile("\x00svg-(\\d+)\x00")
 
 
-def _write_png(fig, bbox, path) -> None:
-    """The figure's current Agg rendering cropped to ``bbox`` (inches) as a PNG; a new
-    rendering (savefig) when the box reaches outside the canvas."""
-    import matplotlib.image as mimage
+def _placeholder(index: int) -> str:
+    return f"\x00svg-{index}\x00"       # NUL: never in escaped HTML
 
-    w, h = fig.get_size_inches()
-    if bbox.x0 < 0 or bbox.y0 < 0 or bbox.x1 > w or bbox.y1 > h:
-        fig.savefig(path, format="png", dpi=_PNG_DPI, bbox_inches=bbox)
-        return
-    buf = np.asarray(fig.canvas.buffer_rgba())
-    H = buf.shape[0]
-    x0, x1 = int(np.floor(bbox.x0 * _PNG_DPI)), int(np.ceil(bbox.x1 * _PNG_DPI))
-    y0, y1 = int(np.floor(bbox.y0 * _PNG_DPI)), int(np.ceil(bbox.y1 * _PNG_DPI))
-    mimage.imsave(path, buf[H - y1:H - y0, x0:x1], format="png", dpi=_PNG_DPI)
+
+def _child_interrupted(signum, frame):
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _inline(svg: str) -> str:
+    return svg[svg.find("<svg"):]          # drop the XML prolog inside HTML
+
+
+def _close(fig) -> None:
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def report_jobs() -> int:
+    """Processes that render a report's figures: the CPUs this process may use (at most
+    4; a report has about a dozen figures) when at least half a CPU is idle over the
+    last minute, else 1: on busy CPUs the children only add their start-up work (each
+    forked rendering costs ~30 % more CPU than the same rendering in this process)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:
+        n = os.cpu_count() or 1
+    try:
+        idle = n - os.getloadavg()[0]
+    except OSError:
+        idle = n
+    return max(1, min(4, n)) if idle >= 0.5 else 1
+
+
+def _render(fig, base: Path, index: int) -> str:
+    """Write ``fig`` as ``base``.png and ``base``.svg (atomically) and return the SVG.
+
+    The tight box is computed once, without a full drawing (as ``savefig(bbox_inches=
+    "tight")`` finds it, less its extra layout pass, which only figures with a layout
+    engine need), and each format is drawn once at that box. SVG text stays text
+    (one path per glyph otherwise); its element ids are salted with the figure's index
+    instead of a random number and it carries no date, so a report is reproducible
+    and the ids of the inline SVGs of one report differ. PNG at zlib level 1: ~4x
+    faster to compress than the default 6, ~10 % larger files."""
+    import matplotlib.pyplot as plt
+
+    fig.set_dpi(_PNG_DPI)
+    if fig.get_layout_engine() is not None:
+        fig.draw_without_rendering()
+    bbox = fig.get_tightbbox(fig.canvas.get_renderer()).padded(
+        plt.rcParams["savefig.pad_inches"])
+    with atomic_path(base.with_suffix(".png")) as tmp:
+        fig.savefig(tmp, format="png", dpi=_PNG_DPI, bbox_inches=bbox,
+                    pil_kwargs={"compress_level": 1})
+    buf = io.StringIO()
+    with plt.rc_context({"svg.fonttype": "none", "svg.hashsalt": f"fig{index}"}):
+        fig.savefig(buf, format="svg", bbox_inches=bbox, metadata={"Date": None})
+    svg = buf.getvalue()
+    with atomic_path(base.with_suffix(".svg")) as tmp:
+        tmp.write_text(svg, encoding="utf-8")
+    return svg
 
 
 def _figure(w=6.4, h=3.6):
@@ -1880,8 +1990,12 @@ color:#555}pre{background:#f8f8f8;padding:.5em;overflow:auto;font-size:.8em}
 _REQUIRED_SERIES = {"glide_drag": ("speed", "drag")}
 
 
-def write_report(paths: Sequence[str | Path], out: str | Path) -> Path:
-    """Build the HTML report of the stored results ``paths`` into ``out``."""
+def write_report(paths: Sequence[str | Path], out: str | Path, *,
+                 jobs: int | None = None) -> Path:
+    """Build the HTML report of the stored results ``paths`` into ``out``.
+
+    ``jobs``: processes rendering the figures (:class:`Figures`; default
+    :func:`report_jobs`); the report is the same for any value."""
     # before any work: a report that cannot be written must leave no figures/ behind
     out = check_output_file(out, where="--out")
     check_output_dir(out.parent, dirs=("figures",), where="--out")
@@ -1894,14 +2008,18 @@ def write_report(paths: Sequence[str | Path], out: str | Path) -> Path:
         if missing:
             raise FileFormatError(f"a {r.kind} result without the series {missing}",
                                   where=f"{p}:/series", expected="a file written by swimopt")
-    figs = Figures(out.parent / "figures")
-    body = [s(results, figs) for s in SECTIONS]
+    figs = Figures(out.parent / "figures", jobs=report_jobs() if jobs is None else jobs)
+    try:
+        body = [s(results, figs) for s in SECTIONS]
+    except BaseException:
+        figs.abort()
+        raise
     title = ", ".join(r.name for r in results)
-    doc = ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
-           f"<title>swimopt report: {html.escape(title)}</title><style>{_CSS}</style>"
-           "</head><body>"
-           f"<h1>swimopt report: {html.escape(title)}</h1>"
-           + "\n".join(b for b in body if b) + "</body></html>")
+    doc = figs.finish("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
+                      f"<title>swimopt report: {html.escape(title)}</title>"
+                      f"<style>{_CSS}</style></head><body>"
+                      f"<h1>swimopt report: {html.escape(title)}</h1>"
+                      + "\n".join(b for b in body if b) + "</body></html>")
     out.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(out) as tmp:
         tmp.write_text(doc, encoding="utf-8")
