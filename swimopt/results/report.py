@@ -46,7 +46,7 @@ class Figures:
     folder: Path
     names: list[str] = field(default_factory=list)
     jobs: int = 1
-    # pid -> (index, name, figure) of the running children, oldest first
+    # pid -> (index, name, figure, tight box) of the running children, oldest first
     _running: dict = field(default_factory=dict, repr=False)
     _svgs: dict = field(default_factory=dict, repr=False)    # index -> inline SVG
 
@@ -57,21 +57,22 @@ class Figures:
         if self.jobs > 1 and _CAN_FORK:
             # one file per name: the later figure of a name is written last, as in
             # the serial order
-            while any(n == name for _, n, _ in self._running.values()):
+            while any(r[1] == name for r in self._running.values()):
                 self._reap_oldest()
             while len(self._running) >= self.jobs:
                 self._reap_oldest()
+            bbox = None                      # the child finds it (less work here)
             pid = os.fork()
             if pid == 0:                                     # the child
                 code = 1
                 try:
                     for sig in (signal.SIGINT, signal.SIGTERM):
                         signal.signal(sig, _child_interrupted)
-                    _render(fig, self.folder / name, index)
+                    _render(fig, self.folder / name, index, bbox)
                     code = 0
                 finally:
                     os._exit(code)   # never back into the caller's code, no atexit
-            self._running[pid] = (index, name, fig)
+            self._running[pid] = (index, name, fig, bbox)
             svg = _placeholder(index)
         else:
             svg = _inline(_render(fig, self.folder / name, index))
@@ -84,12 +85,12 @@ class Figures:
         child failed."""
         pid = next(iter(self._running))
         _, status = os.waitpid(pid, 0)
-        index, name, fig = self._running.pop(pid)
+        index, name, fig, bbox = self._running.pop(pid)
         base = self.folder / name
         if os.waitstatus_to_exitcode(status) == 0:
             svg = base.with_suffix(".svg").read_text(encoding="utf-8")
         else:
-            svg = _render(fig, base, index)
+            svg = _render(fig, base, index, bbox)
         _close(fig)
         self._svgs[index] = _inline(svg)
 
@@ -112,9 +113,9 @@ class Figures:
                 os.kill(pid, signal.SIGTERM)
             except ProcessLookupError:
                 pass
-        for pid, (_, _, fig) in list(self._running.items()):
+        for pid, run in list(self._running.items()):
             os.waitpid(pid, 0)
-            _close(fig)
+            _close(run[2])
         self._running.clear()
 
 
@@ -159,23 +160,32 @@ def report_jobs() -> int:
     return max(1, min(4, n)) if idle >= 0.5 else 1
 
 
-def _render(fig, base: Path, index: int) -> str:
+def _tight_box(fig):
+    """The box (inches) of ``savefig(bbox_inches="tight")`` at the PNG's dpi, computed
+    without a drawing (savefig's extra layout pass only matters for figures with a
+    layout engine)."""
+    import matplotlib.pyplot as plt
+
+    fig.set_dpi(_PNG_DPI)
+    if fig.get_layout_engine() is not None:
+        fig.draw_without_rendering()
+    return fig.get_tightbbox(fig.canvas.get_renderer()).padded(
+        plt.rcParams["savefig.pad_inches"])
+
+
+def _render(fig, base: Path, index: int, bbox=None) -> str:
     """Write ``fig`` as ``base``.png and ``base``.svg (atomically) and return the SVG.
 
-    The tight box is computed once, without a full drawing (as ``savefig(bbox_inches=
-    "tight")`` finds it, less its extra layout pass, which only figures with a layout
-    engine need), and each format is drawn once at that box. SVG text stays text
+    The tight box (``bbox``, else :func:`_tight_box`) is computed once and each format
+    is drawn once at that box. SVG text stays text
     (one path per glyph otherwise); its element ids are salted with the figure's index
     instead of a random number and it carries no date, so a report is reproducible
     and the ids of the inline SVGs of one report differ. PNG at zlib level 1: ~4x
     faster to compress than the default 6, ~10 % larger files."""
     import matplotlib.pyplot as plt
 
-    fig.set_dpi(_PNG_DPI)
-    if fig.get_layout_engine() is not None:
-        fig.draw_without_rendering()
-    bbox = fig.get_tightbbox(fig.canvas.get_renderer()).padded(
-        plt.rcParams["savefig.pad_inches"])
+    if bbox is None:
+        bbox = _tight_box(fig)
     with atomic_path(base.with_suffix(".png")) as tmp:
         fig.savefig(tmp, format="png", dpi=_PNG_DPI, bbox_inches=bbox,
                     pil_kwargs={"compress_level": 1})
