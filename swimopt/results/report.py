@@ -68,6 +68,9 @@ class Figures:
                 try:
                     for sig in (signal.SIGINT, signal.SIGTERM):
                         signal.signal(sig, _child_interrupted)
+                    # the test hook pauses the command's own writes only (its process
+                    # is the one a test signals; swimopt.core.lifecycle)
+                    os.environ.pop("SWIMOPT_TEST_PAUSE", None)
                     _render(fig, self.folder / name, index, bbox)
                     code = 0
                 finally:
