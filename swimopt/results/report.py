@@ -10,6 +10,7 @@ are idle (:class:`Figures`, :func:`report_jobs`); the report is the same either 
 """
 from __future__ import annotations
 
+import gc
 import html
 import io
 import json
@@ -66,6 +67,9 @@ class Figures:
             if pid == 0:                                     # the child
                 code = 1
                 try:
+                    # a collection would touch every object of the parent's heap and so
+                    # copy its pages; the child is short-lived
+                    gc.disable()
                     for sig in (signal.SIGINT, signal.SIGTERM):
                         signal.signal(sig, _child_interrupted)
                     # the test hook pauses the command's own writes only (its process
