@@ -47,7 +47,7 @@ class Figures:
     folder: Path
     names: list[str] = field(default_factory=list)
     jobs: int = 1
-    # pid -> (index, name, figure, tight box) of the running children, oldest first
+    # pid -> (index, name, figure) of the running children, oldest first
     _running: dict = field(default_factory=dict, repr=False)
     _svgs: dict = field(default_factory=dict, repr=False)    # index -> inline SVG
 
@@ -62,7 +62,6 @@ class Figures:
                 self._reap_oldest()
             while len(self._running) >= self.jobs:
                 self._reap_oldest()
-            bbox = None                      # the child finds it (less work here)
             pid = os.fork()
             if pid == 0:                                     # the child
                 code = 1
@@ -75,11 +74,11 @@ class Figures:
                     # the test hook pauses the command's own writes only (its process
                     # is the one a test signals; swimopt.core.lifecycle)
                     os.environ.pop("SWIMOPT_TEST_PAUSE", None)
-                    _render(fig, self.folder / name, index, bbox)
+                    _render(fig, self.folder / name, index)
                     code = 0
                 finally:
                     os._exit(code)   # never back into the caller's code, no atexit
-            self._running[pid] = (index, name, fig, bbox)
+            self._running[pid] = (index, name, fig)
             svg = _placeholder(index)
         else:
             svg = _inline(_render(fig, self.folder / name, index))
@@ -92,12 +91,12 @@ class Figures:
         child failed."""
         pid = next(iter(self._running))
         _, status = os.waitpid(pid, 0)
-        index, name, fig, bbox = self._running.pop(pid)
+        index, name, fig = self._running.pop(pid)
         base = self.folder / name
         if os.waitstatus_to_exitcode(status) == 0:
             svg = base.with_suffix(".svg").read_text(encoding="utf-8")
         else:
-            svg = _render(fig, base, index, bbox)
+            svg = _render(fig, base, index)
         _close(fig)
         self._svgs[index] = _inline(svg)
 
@@ -154,8 +153,8 @@ def _close(fig) -> None:
 def report_jobs() -> int:
     """Processes that render a report's figures: the CPUs this process may use (at most
     4; a report has about a dozen figures) when at least half a CPU is idle over the
-    last minute, else 1: on busy CPUs the children only add their start-up work (each
-    forked rendering costs ~30 % more CPU than the same rendering in this process)."""
+    last minute, else 1: on busy CPUs the children gain no time and cost more CPU in
+    total (measured on 2 busy cores: ~20-30 % more than rendering in this process)."""
     try:
         n = len(os.sched_getaffinity(0))
     except AttributeError:
@@ -180,19 +179,18 @@ def _tight_box(fig):
         plt.rcParams["savefig.pad_inches"])
 
 
-def _render(fig, base: Path, index: int, bbox=None) -> str:
+def _render(fig, base: Path, index: int) -> str:
     """Write ``fig`` as ``base``.png and ``base``.svg (atomically) and return the SVG.
 
-    The tight box (``bbox``, else :func:`_tight_box`) is computed once and each format
-    is drawn once at that box. SVG text stays text
-    (one path per glyph otherwise); its element ids are salted with the figure's index
-    instead of a random number and it carries no date, so a report is reproducible
-    and the ids of the inline SVGs of one report differ. PNG at zlib level 1: ~4x
-    faster to compress than the default 6, ~10 % larger files."""
+    The tight box (:func:`_tight_box`) is computed once and each format is drawn once
+    at that box. SVG text stays text (one path per glyph otherwise); its element ids
+    are salted with the figure's index instead of a random number and it carries no
+    date, so a report is reproducible and the ids of the inline SVGs of one report
+    differ. PNG at zlib level 1: ~3.5x faster to compress than the default 6, ~10 %
+    larger files."""
     import matplotlib.pyplot as plt
 
-    if bbox is None:
-        bbox = _tight_box(fig)
+    bbox = _tight_box(fig)
     with atomic_path(base.with_suffix(".png")) as tmp:
         fig.savefig(tmp, format="png", dpi=_PNG_DPI, bbox_inches=bbox,
                     pil_kwargs={"compress_level": 1})
