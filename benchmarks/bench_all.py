@@ -56,6 +56,43 @@ to compare):
 - kick_ocp's Fourier fits of the tracked angles: one least-squares solve for all 39
   instead of one each (~0.1 s each at two BLAS threads, 0.5 s under load),
   bit-identical coefficients: kept.
+
+Notes of 2026-12-22 (idle 2-core machine unless said; the full table is in the closing
+note of issue 15):
+
+- Start (idle, this script): main 44.0 s, report 4.16 s, so first 9.22 s / warm 8.09 s
+  against OpenSim 14.2 s (1.5x / 1.8x), inverse 7.62 s against MocoInverse 122.5 s
+  (16.1x), tracking 50.7 s (27 it), predictive 292 s (130 it; Ipopt itself 169 s wall).
+- ``swimopt so``'s 9 s were 7.8 s of joint-capacity LPs (3187 ``linprog`` calls, 3/4 of
+  each scipy's per-call overhead): stacked block-diagonally (swimopt.optim.capacity),
+  the same reserves and envelopes (main job within 1.6e-11 N m, subject01 within
+  2.3e-7 N m of up to 460 N m) in 0.3-0.7 s; so first 2.8 s.
+- The swimmer's cold muscle-geometry build: one cylinder kernel per shape with the
+  radius and length as inputs (swimopt.physics.paths), bitwise the same functions,
+  39 -> 24 s (loaded). Its cache write (serialise + zlib) costs ~5 s of what remains.
+- The main job's muscle geometry stays geometric: each gastrocnemius length holds 217
+  two-wrap kernel calls, and their adjoints are ~87 % of ~100 M instructions per frame
+  (0.26 s a frame). The path surrogates would take it to 0.1 s for all 60 frames, but
+  they are not accurate over this motion: moment arms differ by up to 10.7 mm
+  (gaslat_r at the knee, 13.1 mm geometric vs 2.4 mm, at a wrap transition), RMS 0.15
+  mm, lengths by up to 1.6 mm.
+- Report: each figure drawn once per format at its tight box and PNG at zlib level 1:
+  4.0-4.2 -> 3.5-3.6 s in one process; its figures rendered in forked processes on the
+  idle CPUs (report_jobs): 2.3-2.5 s with two.
+- Kick rows run with one BLAS thread, as the commands do (swimopt.core.threads): with
+  OpenBLAS's default two threads Ipopt's CPU time was twice its wall time.
+- Ipopt/MUMPS options measured on the predictive row (loaded machine) and not kept:
+  ``mumps_permuting_scaling 0`` cuts Ipopt's own time from 2.8 to 1.2 s per iteration
+  (121 against 130 iterations) but ends in another local optimum (objective +1.8 %);
+  with ``mu_init 1e-3, bound_push = bound_frac = 1e-6`` as well, 115 iterations and +3.7 %.
+  Adopting either means re-solving every committed predictive result. SPRAL instead of
+  MUMPS: tracking's Ipopt time 261 s against 16.7 s. ``swimopt inverse``: permuting
+  scaling off, ``mu_init`` 1e-3 or 1e-4, adaptive mu: 24-34 iterations, no faster; its
+  time is MUMPS on the per-point equilibrium rows (0.18 s CPU per iteration in
+  ComputeSearchDirection).
+- gcc on the kick's point functions: the residual (162 k instructions, 3.9 MB of C)
+  compiles in 19 s at -O0 (loaded); the Jacobian (2.1 M, 56 MB) and Hessian (4.1 M,
+  106 MB) are out of reach on a first run.
 """
 from __future__ import annotations
 
@@ -72,6 +109,13 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT / "tests"))
+
+# the commands' one BLAS thread (swimopt.core.threads), before numpy: the in-process
+# kick rows then run as `swimopt run` does (measured: with OpenBLAS's default threads
+# MUMPS's spinning threads doubled Ipopt's CPU time beside the two point-map threads)
+from swimopt.core.threads import single_blas_thread  # noqa: E402
+
+single_blas_thread()
 
 ROWS = ("main", "report", "so", "inverse", "tracking", "predictive")
 #: MocoInverse.solve() wall time measured on this machine when quiet (issue 15), s
@@ -92,13 +136,18 @@ def _main_job(out: Path) -> dict:
 
 
 def _report(h5: Path, out: Path) -> dict:
-    from swimopt.results.report import write_report
+    from swimopt.results.report import report_jobs, write_report
 
-    write_report([h5], out / "warmup" / "report.html")
+    write_report([h5], out / "warmup" / "report.html", jobs=1)
+    jobs = report_jobs()          # what a command would choose now
     t = time.perf_counter()
-    write_report([h5], out / "report" / "report.html")
+    write_report([h5], out / "report" / "report.html", jobs=jobs)
     wall = time.perf_counter() - t
-    return {"time": wall, "target": "<= 3 s", "ok": wall <= 3.0}
+    t = time.perf_counter()
+    write_report([h5], out / "report_serial" / "report.html", jobs=1)
+    serial = time.perf_counter() - t
+    return {"time": wall, "target": "<= 3 s", "ok": wall <= 3.0,
+            "detail": f"{jobs} rendering process(es); in this process alone {serial:.2f} s"}
 
 
 def _so() -> list[dict]:

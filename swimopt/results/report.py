@@ -152,18 +152,26 @@ def _close(fig) -> None:
 
 def report_jobs() -> int:
     """Processes that render a report's figures: the CPUs this process may use (at most
-    4; a report has about a dozen figures) when at least half a CPU is idle over the
-    last minute, else 1: on busy CPUs the children gain no time and cost more CPU in
-    total (measured on 2 busy cores: ~20-30 % more than rendering in this process)."""
+    4; a report has about a dozen figures) when at least half a CPU is idle (the tasks
+    runnable now besides this one; elsewhere the 1-minute load average), else 1: on
+    busy CPUs the children gain no time and cost more CPU in total (measured on 2 busy
+    cores: ~20-30 % more than rendering in this process; on 2 idle cores the main
+    job's report takes 2.3-2.5 s with two against 3.5-3.6 s in one)."""
     try:
         n = len(os.sched_getaffinity(0))
     except AttributeError:
         n = os.cpu_count() or 1
     try:
-        idle = n - os.getloadavg()[0]
-    except OSError:
-        idle = n
-    return max(1, min(4, n)) if idle >= 0.5 else 1
+        # Linux: the tasks runnable right now, this one included (the 1-minute load
+        # average would count this command's own solve just before its report)
+        with open("/proc/loadavg") as fh:
+            busy = int(fh.read().split()[3].split("/")[0]) - 1
+    except (OSError, ValueError, IndexError):
+        try:
+            busy = os.getloadavg()[0]
+        except OSError:
+            busy = 0.0
+    return max(1, min(4, n)) if n - busy >= 0.5 else 1
 
 
 def _tight_box(fig):
