@@ -79,8 +79,12 @@ note of issue 15):
 - Report: each figure drawn once per format at its tight box and PNG at zlib level 1:
   4.0-4.2 -> 3.5-3.6 s in one process; its figures rendered in forked processes on the
   idle CPUs (report_jobs): 2.3-2.5 s with two.
-- Kick rows run with one BLAS thread, as the commands do (swimopt.core.threads): with
-  OpenBLAS's default two threads Ipopt's CPU time was twice its wall time.
+- Kick rows run with one BLAS thread, as the commands do (swimopt.core.threads). With
+  OpenBLAS's default two threads (the start's row) Ipopt's CPU time was twice its wall
+  time: tracking 32.2 s CPU / 16.7 s wall, predictive 334 / 169 s; with one thread
+  33.5 / 33.5 s and 190 / 190 s, in a run where everything (the NLP build too) took
+  ~2x longer, so whether MUMPS's BLAS threads pay for the kick's larger fronts (they
+  do not for so and inverse) needs a run on a steady machine.
 - Ipopt/MUMPS options measured on the predictive row (loaded machine) and not kept:
   ``mumps_permuting_scaling 0`` cuts Ipopt's own time from 2.8 to 1.2 s per iteration
   (121 against 130 iterations) but ends in another local optimum (objective +1.8 %);
@@ -111,8 +115,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT / "tests"))
 
 # the commands' one BLAS thread (swimopt.core.threads), before numpy: the in-process
-# kick rows then run as `swimopt run` does (measured: with OpenBLAS's default threads
-# MUMPS's spinning threads doubled Ipopt's CPU time beside the two point-map threads)
+# kick rows then run as `swimopt run` does (with OpenBLAS's default two threads MUMPS
+# used twice Ipopt's wall time in CPU; whether that buys wall time is noted below)
 from swimopt.core.threads import single_blas_thread  # noqa: E402
 
 single_blas_thread()
