@@ -79,7 +79,10 @@ note of issue 15):
 - Report: each figure drawn once per format at its tight box and PNG at zlib level 1:
   4.0-4.2 -> 3.5-3.6 s in one process; its figures rendered in forked processes on the
   idle CPUs (report_jobs): 2.3-2.5 s with two.
-- Kick rows run with one BLAS thread, as the commands do (swimopt.core.threads). With
+- Kick rows run with one BLAS thread, as the commands do (swimopt.core.threads; the
+  first version of this set it for the whole script, and MocoInverse, inheriting it,
+  took 368 s instead of 122 s in a run where the machine was also slower: that run's
+  inverse ratio, 25.8x, is not comparable). With
   OpenBLAS's default two threads (the start's row) Ipopt's CPU time was twice its wall
   time: tracking 32.2 s CPU / 16.7 s wall, predictive 334 / 169 s; with one thread
   33.5 / 33.5 s and 190 / 190 s, in a run where everything (the NLP build too) took
@@ -113,13 +116,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT / "tests"))
-
-# the commands' one BLAS thread (swimopt.core.threads), before numpy: the in-process
-# kick rows then run as `swimopt run` does (with OpenBLAS's default two threads MUMPS
-# used twice Ipopt's wall time in CPU; whether that buys wall time is noted below)
-from swimopt.core.threads import single_blas_thread  # noqa: E402
-
-single_blas_thread()
 
 ROWS = ("main", "report", "so", "inverse", "tracking", "predictive")
 #: MocoInverse.solve() wall time measured on this machine when quiet (issue 15), s
@@ -199,6 +195,14 @@ def _inverse(out: Path, quick: bool, moco_dir: str | None) -> dict:
 
 
 def _kicks(which: set) -> list[dict]:
+    # the commands' one BLAS thread (swimopt.core.threads) for the in-process kick rows,
+    # as `swimopt run` has it; casadi's OpenBLAS loads with Ipopt, at the first solve
+    # below, and reads the variables then. Not set for the whole script: the peers'
+    # subprocesses (OpenSim, MocoInverse) run with their own threads.
+    from swimopt.core.threads import BLAS_THREAD_VARIABLES
+
+    for var in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(var, "1")
     import bench_kick
     from swimopt.swimming import dynamic as D
     from swimopt.model.load import load_model

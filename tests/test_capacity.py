@@ -779,3 +779,32 @@ def test_joint_lp_failure_names_its_frame():
     ub[2, 0] = np.inf
     with pytest.raises(SolveError, match=r"t = 0\.02 s"):
         cp.joint_capacity_of(t, names, A, m, lb, ub, tau, b)
+
+
+def test_joint_lp_stack_failing_numerically_falls_back_to_single_frames(monkeypatch):
+    """A stacked LP that fails although each of its frames solves alone (numerically, e.g.
+    at HiGHS's iteration limit; simulated here by failing every stack of more than one
+    frame) gives the frames' own results, equal to the stacked ones."""
+    from swimopt.core.errors import SolveError
+
+    rng = np.random.default_rng(5)
+    t, names, A, m, lb, ub, tau, b = _random_frames(rng, 7, [3], [6])
+    want = cp.joint_capacity_of(t, names, A, m, lb, ub, tau, b)
+    least, env_solve = cp._least_reserve, cp._Envelope.solve
+
+    def only_single(fn):
+        def wrapped(*args, **kw):
+            M = args[1] if fn is env_solve else args[0]
+            if M.shape[0] > 1:
+                raise SolveError("stack failed", where="test")
+            return fn(*args, **kw)
+        return wrapped
+
+    monkeypatch.setattr(cp, "_least_reserve", only_single(least))
+    monkeypatch.setattr(cp._Envelope, "solve", only_single(env_solve))
+    got = cp.joint_capacity_of(t, names, A, m, lb, ub, tau, b)
+    # the same LPs, solved alone: HiGHS's feasibility tolerance 1e-7 on rows scaled by s
+    # (as the stacked-vs-single tests)
+    for key in ("reserve", "max_positive", "max_negative"):
+        np.testing.assert_allclose(getattr(got, key), getattr(want, key),
+                                   atol=1e-6 * np.abs(tau).max())

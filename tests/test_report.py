@@ -280,6 +280,7 @@ def test_reserve_flags_say_their_kind(tmp_path):
 import io  # noqa: E402
 import os  # noqa: E402
 import time  # noqa: E402
+import sys  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -367,6 +368,40 @@ def test_parallel_figures_of_one_name_keep_the_serial_order(tmp_path):
     assert got[1] == got[2]
     first, second = got[1][0].split("</figure>")[:2]
     assert first.split("<svg")[1] != second.split("<svg")[1]
+
+
+def test_figure_names_with_a_dot_get_files_of_their_own(tmp_path):
+    """``power:2.5`` and ``power:2.7`` (criteria with a decimal exponent): two files each,
+    and with forked renderers each inline SVG is its own figure (the file names once
+    cut at the dot, so both children wrote one file and the report showed it twice)."""
+    got = {}
+    jobs_list = (1, 2) if hasattr(os, "fork") and sys.platform.startswith("linux") \
+        else (1,)
+    for jobs in jobs_list:
+        figs = Figures(tmp_path / f"j{jobs}", jobs=jobs)
+        parts = [figs.add(_overflowing_figure(seed), f"effort_power:2.{seed + 5}", "c")
+                 for seed in (0, 2)]
+        doc = figs.finish("".join(parts))
+        names = {p.name for p in (tmp_path / f"j{jobs}").iterdir()}
+        assert {"effort_power:2.5.png", "effort_power:2.5.svg", "effort_power:2.7.png",
+                "effort_power:2.7.svg"} == names
+        first, second = doc.split("</figure>")[:2]
+        assert first.split("<svg")[1] != second.split("<svg")[1]
+        got[jobs] = doc
+    assert len(set(got.values())) == 1
+
+
+def test_report_jobs_is_serial_off_the_main_thread():
+    """A report written from a worker thread (a Dask worker) never forks."""
+    import threading
+
+    from swimopt.results.report import report_jobs
+
+    out = []
+    th = threading.Thread(target=lambda: out.append(report_jobs()))
+    th.start()
+    th.join()
+    assert out == [1] and 1 <= report_jobs() <= 4
 
 
 class _ChildOnly(Artist):

@@ -397,13 +397,16 @@ _ENVELOPE_FRAMES = 4
 
 def _located(solve, start: int, stop: int):
     """``solve(slice(start, stop))``; when that stacked LP fails, the frames one at a
-    time, so the error names the first failing frame's time."""
+    time: the error then names the first failing frame's time, and when every frame
+    solves alone (the stack failed numerically, e.g. at HiGHS's iteration limit) their
+    results are returned (arrays, or tuples of arrays, stacked along the frames)."""
     try:
         return solve(slice(start, stop))
     except SolveError:
-        for n in range(start, stop):
-            solve(slice(n, n + 1))
-        raise
+        parts = [solve(slice(n, n + 1)) for n in range(start, stop)]
+    if isinstance(parts[0], tuple):
+        return tuple(np.concatenate(p, axis=0) for p in zip(*parts))
+    return np.concatenate(parts, axis=0)
 
 
 def joint_capacity_of(time, coordinates: Sequence[str], A: np.ndarray, n_muscles: int,

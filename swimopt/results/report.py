@@ -18,6 +18,7 @@ import os
 import re
 import signal
 import sys
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -62,23 +63,34 @@ class Figures:
                 self._reap_oldest()
             while len(self._running) >= self.jobs:
                 self._reap_oldest()
-            pid = os.fork()
-            if pid == 0:                                     # the child
-                code = 1
-                try:
-                    # a collection would touch every object of the parent's heap and so
-                    # copy its pages; the child is short-lived
-                    gc.disable()
-                    for sig in (signal.SIGINT, signal.SIGTERM):
-                        signal.signal(sig, _child_interrupted)
-                    # the test hook pauses the command's own writes only (its process
-                    # is the one a test signals; swimopt.core.lifecycle)
-                    os.environ.pop("SWIMOPT_TEST_PAUSE", None)
-                    _render(fig, self.folder / name, index)
-                    code = 0
-                finally:
-                    os._exit(code)   # never back into the caller's code, no atexit
-            self._running[pid] = (index, name, fig)
+            # SIGINT/SIGTERM held back across the fork: a handler run between fork()
+            # and the child's try would take the child into the caller's code, and in
+            # the parent before the pid is registered would leave a child untracked
+            sigs = {signal.SIGINT, signal.SIGTERM}
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+            try:
+                pid = os.fork()
+                if pid == 0:                                     # the child
+                    code = 1
+                    try:
+                        # a collection would touch every object of the parent's heap
+                        # and so copy its pages; the child is short-lived
+                        gc.disable()
+                        for sig in sigs:
+                            # an ignored signal (a background job) stays ignored
+                            if signal.getsignal(sig) is not signal.SIG_IGN:
+                                signal.signal(sig, _child_interrupted)
+                        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+                        # the test hook pauses the command's own writes only (its
+                        # process is the one a test signals; swimopt.core.lifecycle)
+                        os.environ.pop("SWIMOPT_TEST_PAUSE", None)
+                        _render(fig, self.folder / name, index)
+                        code = 0
+                    finally:
+                        os._exit(code)   # never back into the caller's code, no atexit
+                self._running[pid] = (index, name, fig)
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
             svg = _placeholder(index)
         else:
             svg = _inline(_render(fig, self.folder / name, index))
@@ -90,14 +102,17 @@ class Figures:
         """Wait for the oldest child; read its SVG, or render the figure here when the
         child failed."""
         pid = next(iter(self._running))
-        _, status = os.waitpid(pid, 0)
+        try:
+            ok = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) == 0
+        except ChildProcessError:       # reaped already (SIGCHLD ignored): redo it
+            ok = False
         index, name, fig = self._running.pop(pid)
         base = self.folder / name
-        if os.waitstatus_to_exitcode(status) == 0:
-            svg = base.with_suffix(".svg").read_text(encoding="utf-8")
-        else:
-            svg = _render(fig, base, index)
-        _close(fig)
+        try:
+            svg = (_file(base, ".svg").read_bytes().decode("utf-8") if ok
+                   else _render(fig, base, index))
+        finally:
+            _close(fig)
         self._svgs[index] = _inline(svg)
 
     def finish(self, doc: str) -> str:
@@ -120,7 +135,10 @@ class Figures:
             except ProcessLookupError:
                 pass
         for pid, run in list(self._running.items()):
-            os.waitpid(pid, 0)
+            try:
+                os.waitpid(pid, 0)
+            except ChildProcessError:
+                pass
             _close(run[2])
         self._running.clear()
 
@@ -130,6 +148,12 @@ _PNG_DPI = 110
 # are loaded is unsafe, on Windows there is no fork
 _CAN_FORK = sys.platform.startswith("linux") and hasattr(os, "fork")
 _PLACEHOLDER = re.compile("\x00svg-(\\d+)\x00")
+
+
+def _file(base: Path, suffix: str) -> Path:
+    """``base`` + ``suffix``: a figure's name may hold a dot (``power:2.5``), which
+    ``with_suffix`` would cut (two figures, one file)."""
+    return base.parent / (base.name + suffix)
 
 
 def _placeholder(index: int) -> str:
@@ -171,7 +195,10 @@ def report_jobs() -> int:
             busy = os.getloadavg()[0]
         except OSError:
             busy = 0.0
-    return max(1, min(4, n)) if n - busy >= 0.5 else 1
+    if threading.current_thread() is not threading.main_thread():
+        return 1            # e.g. a Dask worker's thread: no fork from a threaded process
+    idle = n - busy
+    return max(1, min(4, int(round(idle)))) if idle >= 0.5 else 1
 
 
 def _tight_box(fig):
@@ -199,14 +226,14 @@ def _render(fig, base: Path, index: int) -> str:
     import matplotlib.pyplot as plt
 
     bbox = _tight_box(fig)
-    with atomic_path(base.with_suffix(".png")) as tmp:
+    with atomic_path(_file(base, ".png")) as tmp:
         fig.savefig(tmp, format="png", dpi=_PNG_DPI, bbox_inches=bbox,
                     pil_kwargs={"compress_level": 1})
     buf = io.StringIO()
     with plt.rc_context({"svg.fonttype": "none", "svg.hashsalt": f"fig{index}"}):
         fig.savefig(buf, format="svg", bbox_inches=bbox, metadata={"Date": None})
     svg = buf.getvalue()
-    with atomic_path(base.with_suffix(".svg")) as tmp:
+    with atomic_path(_file(base, ".svg")) as tmp:
         tmp.write_text(svg, encoding="utf-8")
     return svg
 
