@@ -223,6 +223,18 @@ def test_atomic_path_removes_its_dead_temporaries(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == [f".b.txt.tmp-{dead}", "a.txt"]
 
 
+@pytest.fixture
+def default_sigint():
+    """Python's own SIGINT handler for the test: a suite started as a background job
+    without job control (``cmd &`` in a script) inherits SIGINT ignored, which
+    lifecycle.guard deliberately leaves alone (measured: both in-process tests below
+    failed in such a run); the caller's disposition is restored afterwards."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+@pytest.mark.usefixtures("default_sigint")
 def test_check_and_deferred_in_process():
     """The handler records the signal; check() raises it as Interrupted with the
     signal's number; inside deferred() it is held until the block ends."""
@@ -241,6 +253,7 @@ def test_check_and_deferred_in_process():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+@pytest.mark.usefixtures("default_sigint")
 def test_signal_inside_a_finaliser_is_recorded_not_lost(capfd):
     """A signal that arrives while a finaliser runs (casadi objects run Python code in
     __del__) is recorded instead of raised there, where Python would print "Exception
