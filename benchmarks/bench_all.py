@@ -57,8 +57,8 @@ to compare):
   instead of one each (~0.1 s each at two BLAS threads, 0.5 s under load),
   bit-identical coefficients: kept.
 
-Notes of 2026-12-22 (idle 2-core machine unless said; the full table is in the closing
-note of issue 15):
+Notes of 2026-12-22 (idle 2-core machine unless said; the table of the start and the end
+is in the README's Benchmarks section):
 
 - Start (idle, this script): main 44.0 s, report 4.16 s, so first 9.22 s / warm 8.09 s
   against OpenSim 14.2 s (1.5x / 1.8x), inverse 7.62 s against MocoInverse 122.5 s
@@ -66,7 +66,7 @@ note of issue 15):
 - ``swimopt so``'s 9 s were 7.8 s of joint-capacity LPs (3187 ``linprog`` calls, 3/4 of
   each scipy's per-call overhead): stacked block-diagonally (swimopt.optim.capacity),
   the same reserves and envelopes (main job within 1.6e-11 N m, subject01 within
-  2.3e-7 N m of up to 460 N m) in 0.3-0.7 s; so first 2.8 s.
+  2.3e-7 N m of up to 460 N m) in 0.3-0.7 s; so first 2.4-2.8 s.
 - The swimmer's cold muscle-geometry build: one cylinder kernel per shape with the
   radius and length as inputs (swimopt.physics.paths), bitwise the same functions,
   39 -> 24 s (loaded). Its cache write (serialise + zlib) costs ~5 s of what remains.
@@ -78,7 +78,7 @@ note of issue 15):
   mm, lengths by up to 1.6 mm.
 - Report: each figure drawn once per format at its tight box and PNG at zlib level 1:
   4.0-4.2 -> 3.5-3.6 s in one process; its figures rendered in forked processes on the
-  idle CPUs (report_jobs): 2.3-2.5 s with two.
+  idle CPUs (report_jobs): 2.3-2.6 s with two.
 - Kick rows run with one BLAS thread, as the commands do (swimopt.core.threads; the
   first version of this set it for the whole script, and MocoInverse, inheriting it,
   took 368 s instead of 122 s in a run where the machine was also slower: that run's

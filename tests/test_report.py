@@ -280,7 +280,6 @@ def test_reserve_flags_say_their_kind(tmp_path):
 import io  # noqa: E402
 import os  # noqa: E402
 import time  # noqa: E402
-import sys  # noqa: E402
 
 import matplotlib  # noqa: E402
 
@@ -375,9 +374,7 @@ def test_figure_names_with_a_dot_get_files_of_their_own(tmp_path):
     and with forked renderers each inline SVG is its own figure (the file names once
     cut at the dot, so both children wrote one file and the report showed it twice)."""
     got = {}
-    jobs_list = (1, 2) if hasattr(os, "fork") and sys.platform.startswith("linux") \
-        else (1,)
-    for jobs in jobs_list:
+    for jobs in ((1, 2) if report_mod._CAN_FORK else (1,)):
         figs = Figures(tmp_path / f"j{jobs}", jobs=jobs)
         parts = [figs.add(_overflowing_figure(seed), f"effort_power:2.{seed + 5}", "c")
                  for seed in (0, 2)]

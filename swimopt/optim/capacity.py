@@ -442,8 +442,10 @@ def joint_capacity_of(time, coordinates: Sequence[str], A: np.ndarray, n_muscles
     least-reserve LPs of up to 64 frames (and one per lexicographic stage) and one per
     4 frames for the envelopes (:class:`_Envelope`), which is what makes this fast:
     a single small LP costs HiGHS far less than scipy's per-call set-up. The optimum of
-    a stack is each block's own optimum; the envelope is unique in value even where
-    its optimal activations are not.
+    a stack is each block's own optimum. Given a*, the envelope is unique in value even
+    where its optimal activations are not; where the least-reserve LP has tied optima
+    (degenerate frames), which a* HiGHS returns may depend on the frames that share
+    its stack.
     """
     A = np.asarray(A, float)
     N, m = A.shape[0], int(n_muscles)
